@@ -1,0 +1,3 @@
+base_driver:
+  ros__parameters:
+    use_sim_time: true

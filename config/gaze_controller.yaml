@@ -1,0 +1,3 @@
+gaze_controller:
+  ros__parameters:
+    use_sim_time: true

@@ -1,0 +1,3 @@
+head_state_publisher:
+  ros__parameters:
+    use_sim_time: true

@@ -1,0 +1,3 @@
+sim_bridge:
+  ros__parameters:
+    use_sim_time: true

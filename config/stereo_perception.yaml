@@ -1,0 +1,3 @@
+stereo_perception:
+  ros__parameters:
+    use_sim_time: true

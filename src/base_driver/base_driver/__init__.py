@@ -1,0 +1,1 @@
+"""Differential-drive base driver: goals and cmd_vel to wheels; odometry."""

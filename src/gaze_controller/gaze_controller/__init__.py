@@ -1,0 +1,1 @@
+"""Desired eye, head and base pose; stepper and base commands."""

@@ -1,0 +1,268 @@
+"""rclpy helpers every node of the suite shares: validated parameters, message checks, main().
+
+This is the one module of ``head_kinematics`` that imports rclpy; the kinematics modules do
+not, so they stay usable from plain Python.
+"""
+
+import array
+import math
+import sys
+
+import numpy as np
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Image
+
+__all__ = [
+    'ParameterValueError',
+    'declare_parameter',
+    'COMMAND_QOS',
+    'SENSOR_PUB_QOS',
+    'SENSOR_SUB_QOS',
+    'stamp_to_sec',
+    'sec_to_stamp',
+    'image_from_array',
+    'array_from_image',
+    'parse_joint_state',
+    'parse_trajectory_point',
+    'stamp_problem',
+    'run_node',
+]
+
+#: Commands, goals and states: reliable, depth 10 (interfaces.md).
+COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: Sensor publishers use the default reliable profile (interfaces.md).
+SENSOR_PUB_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: Sensor subscribers use the sensor-data profile (REP-2003).
+SENSOR_SUB_QOS = qos_profile_sensor_data
+
+
+class ParameterValueError(ValueError):
+    """A parameter value outside its documented range: the node refuses to start."""
+
+
+def declare_parameter(node, name, default, description, *, unit='', min_value=None,
+                      max_value=None, choices=None, read_only=False):
+    """Declare a parameter with a descriptor (unit, range) and return its validated value.
+
+    ``min_value`` / ``max_value`` bound numbers (inclusive) and are published in the descriptor
+    as the parameter's range; ``choices`` restricts strings. An invalid value (from a params file
+    or ``-p``) raises :class:`ParameterValueError` naming the parameter, the value and the range.
+    """
+    text = description
+    if unit:
+        text += f' [{unit}]'
+    if choices is not None:
+        text += f' (one of: {", ".join(choices)})'
+    elif min_value is not None or max_value is not None:
+        lo = '-inf' if min_value is None else repr(min_value)
+        hi = 'inf' if max_value is None else repr(max_value)
+        text += f' (range [{lo}, {hi}])'
+    descriptor = ParameterDescriptor(description=text, read_only=read_only)
+    # Publish the range in the descriptor only when both ends exist (ROS ranges are closed).
+    if min_value is not None and max_value is not None:
+        if isinstance(default, bool):
+            pass
+        elif isinstance(default, int):
+            descriptor.integer_range = [IntegerRange(
+                from_value=int(min_value), to_value=int(max_value), step=0)]
+        elif isinstance(default, float):
+            descriptor.floating_point_range = [FloatingPointRange(
+                from_value=float(min_value), to_value=float(max_value), step=0.0)]
+    try:
+        value = node.declare_parameter(name, default, descriptor).value
+    except Exception as exc:  # rclpy's own range or type check
+        raise ParameterValueError(
+            f'parameter {name!r}: invalid value ({exc}); expected {text}') from None
+    check_parameter_value(name, value, min_value=min_value, max_value=max_value,
+                          choices=choices, expected_type=type(default))
+    return value
+
+
+def check_parameter_value(name, value, *, min_value=None, max_value=None, choices=None,
+                          expected_type=None):
+    """Raise :class:`ParameterValueError` unless ``value`` fits the parameter's rules."""
+    if expected_type is float and isinstance(value, int) and not isinstance(value, bool):
+        value = float(value)
+    if expected_type is not None and expected_type is not list and value is not None:
+        if not isinstance(value, expected_type) and not (
+                expected_type is float and isinstance(value, (int, float))):
+            raise ParameterValueError(
+                f'parameter {name!r}: value {value!r} has type {type(value).__name__}, '
+                f'expected {expected_type.__name__}')
+    values = value if isinstance(value, (list, tuple, np.ndarray)) else [value]
+    for v in values:
+        if isinstance(v, (int, float)) and not isinstance(v, bool):
+            if not math.isfinite(v):
+                raise ParameterValueError(f'parameter {name!r}: value {value!r} is not finite')
+            if min_value is not None and v < min_value or max_value is not None and v > max_value:
+                lo = '-inf' if min_value is None else min_value
+                hi = 'inf' if max_value is None else max_value
+                raise ParameterValueError(
+                    f'parameter {name!r}: value {value!r} outside the allowed range [{lo}, {hi}]')
+    if choices is not None and value not in choices:
+        raise ParameterValueError(
+            f'parameter {name!r}: value {value!r} not allowed; choose one of {list(choices)}')
+    return value
+
+
+def stamp_to_sec(stamp):
+    """Seconds (float) of a builtin_interfaces/Time."""
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def sec_to_stamp(seconds, msg_type=None):
+    """A builtin_interfaces/Time of ``seconds`` (float)."""
+    from builtin_interfaces.msg import Time
+    sec = math.floor(seconds)
+    nanosec = int(round((seconds - sec) * 1e9))
+    if nanosec >= 1_000_000_000:
+        sec, nanosec = sec + 1, nanosec - 1_000_000_000
+    return Time(sec=int(sec), nanosec=nanosec)
+
+
+def image_from_array(rgb, stamp, frame_id):
+    """A ``rgb8`` sensor_msgs/Image from an (H, W, 3) uint8 array."""
+    rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
+    if rgb.ndim != 3 or rgb.shape[2] != 3:
+        raise ValueError(f'image must have shape (H, W, 3), got {rgb.shape}')
+    msg = Image()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = rgb.shape[:2]
+    msg.encoding = 'rgb8'
+    msg.is_bigendian = 0
+    msg.step = 3 * msg.width
+    msg.data = array.array('B', rgb.tobytes())
+    return msg
+
+
+_CHANNELS = {'rgb8': 3, 'bgr8': 3, 'mono8': 1, 'rgba8': 4, 'bgra8': 4}
+
+
+def array_from_image(msg):
+    """(H, W, 3) uint8 RGB array of an ``rgb8``/``bgr8``/``rgba8``/``bgra8``/``mono8`` Image.
+
+    Raises ``ValueError`` naming what is wrong (encoding, sizes, data length).
+    """
+    channels = _CHANNELS.get(msg.encoding)
+    if channels is None:
+        raise ValueError(f'unsupported encoding {msg.encoding!r}; expected one of '
+                         f'{sorted(_CHANNELS)}')
+    if msg.height == 0 or msg.width == 0:
+        raise ValueError(f'empty image {msg.width} x {msg.height}')
+    if msg.step < msg.width * channels:
+        raise ValueError(f'step {msg.step} too small for width {msg.width} x {channels}')
+    if len(msg.data) != msg.step * msg.height:
+        raise ValueError(f'data length {len(msg.data)} != step {msg.step} x height {msg.height}')
+    buf = np.frombuffer(msg.data, dtype=np.uint8).reshape(msg.height, msg.step)
+    img = buf[:, :msg.width * channels].reshape(msg.height, msg.width, channels)
+    if msg.encoding == 'mono8':
+        return np.repeat(img, 3, axis=2)
+    if msg.encoding.startswith('bgr'):
+        img = img[:, :, 2::-1]
+    return np.ascontiguousarray(img[:, :, :3])
+
+
+def parse_joint_state(msg, known_names=None, require_velocity=False):
+    """``{name: (position, velocity)}`` of a JointState; ``ValueError`` says why it is bad.
+
+    Rejects duplicated names, position/velocity arrays whose length differs from the names,
+    NaN or infinite values, and (if ``known_names`` is given) names outside it. Velocity is NaN
+    where the message carries none.
+    """
+    names = list(msg.name)
+    if not names:
+        raise ValueError('no joint names')
+    if len(set(names)) != len(names):
+        raise ValueError(f'duplicated joint names {names}')
+    if len(msg.position) != len(names):
+        raise ValueError(f'{len(msg.position)} positions for {len(names)} names')
+    if len(msg.velocity) not in (0, len(names)):
+        raise ValueError(f'{len(msg.velocity)} velocities for {len(names)} names')
+    if require_velocity and len(msg.velocity) != len(names):
+        raise ValueError('velocities missing')
+    if known_names is not None:
+        unknown = [n for n in names if n not in known_names]
+        if unknown:
+            raise ValueError(f'unknown joint names {unknown}')
+    pos = np.asarray(msg.position, dtype=float)
+    vel = np.asarray(msg.velocity, dtype=float) if len(msg.velocity) else np.full(len(names),
+                                                                                   np.nan)
+    if not np.all(np.isfinite(pos)):
+        raise ValueError('non-finite position')
+    if len(msg.velocity) and not np.all(np.isfinite(vel)):
+        raise ValueError('non-finite velocity')
+    return {n: (float(p), float(v)) for n, p, v in zip(names, pos, vel)}
+
+
+def parse_trajectory_point(msg, known_names):
+    """``{name: position}`` of a one-point JointTrajectory; ``ValueError`` says why it is bad.
+
+    Only the last point is used (a position target). Names must be known and unique, the
+    position array must match them, values must be finite.
+    """
+    names = list(msg.joint_names)
+    if not names:
+        raise ValueError('no joint names')
+    if len(set(names)) != len(names):
+        raise ValueError(f'duplicated joint names {names}')
+    unknown = [n for n in names if n not in known_names]
+    if unknown:
+        raise ValueError(f'unknown joint names {unknown}; expected a subset of '
+                         f'{list(known_names)}')
+    if not msg.points:
+        raise ValueError('no trajectory points')
+    point = msg.points[-1]
+    if len(point.positions) != len(names):
+        raise ValueError(f'{len(point.positions)} positions for {len(names)} joint names')
+    pos = np.asarray(point.positions, dtype=float)
+    if not np.all(np.isfinite(pos)):
+        raise ValueError('non-finite position')
+    for field in ('velocities', 'accelerations'):
+        values = getattr(point, field)
+        if len(values) and (len(values) != len(names) or
+                            not np.all(np.isfinite(np.asarray(values, dtype=float)))):
+            raise ValueError(f'bad {field}')
+    return {n: float(p) for n, p in zip(names, pos)}
+
+
+def stamp_problem(stamp_sec, now_sec, max_past, max_future):
+    """A reason string if a stamp lies more than ``max_past`` s before or ``max_future`` after
+    ``now_sec``, else ``None``. A zero stamp is always a problem."""
+    if stamp_sec <= 0.0:
+        return 'zero stamp'
+    if stamp_sec > now_sec + max_future:
+        return f'stamp {stamp_sec - now_sec:.3f} s in the future'
+    if stamp_sec < now_sec - max_past:
+        return f'stamp {now_sec - stamp_sec:.3f} s in the past'
+    return None
+
+
+def run_node(node_factory, args=None):
+    """Entry point body shared by every executable: init, spin, clean shutdown.
+
+    Exits with status 2 (and a fatal log naming the parameter) if the node refuses its
+    parameters, 0 on Ctrl-C or an external shutdown.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = node_factory()
+        rclpy.spin(node)
+    except ParameterValueError as exc:
+        name = getattr(node_factory, '__name__', 'node')
+        rclpy.logging.get_logger(name).fatal(f'refusing to start: {exc}')
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    if code:
+        sys.exit(code)
+

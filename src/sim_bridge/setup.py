@@ -1,0 +1,29 @@
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = 'sim_bridge'
+
+setup(
+    name=package_name,
+    version='0.1.0',
+    packages=find_packages(exclude=['test']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/launch', glob('launch/*.py')),
+        # The parameter files live once, in the repository's config/ folder.
+        ('share/' + package_name + '/config', ['../../config/sim_bridge.yaml']),
+    ],
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='Active Vision Head maintainers',
+    maintainer_email='maintainers@active-vision-head.org',
+    description='PyBullet stand-in for the robot: cameras, steppers, wheels, scenarios.',
+    license='Apache-2.0',
+    entry_points={
+        'console_scripts': [
+            'sim_bridge = sim_bridge.sim_bridge_node:main',
+        ],
+    },
+)

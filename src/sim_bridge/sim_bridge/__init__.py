@@ -1,0 +1,1 @@
+"""PyBullet stand-in for the robot: cameras, steppers, wheels, scenarios."""

@@ -1,0 +1,1 @@
+"""Finds the target in both images and triangulates it."""

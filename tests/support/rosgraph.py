@@ -1,0 +1,240 @@
+"""Topic-level test harness: real node processes, a private ROS domain, a probe node.
+
+* :func:`new_domain_id` gives each test its own ROS_DOMAIN_ID (localhost discovery only).
+* :class:`NodeProcess` starts an executable exactly as ``ros2 run`` resolves it (ament index
+  prefix, then ``lib/<pkg>/<exe>``), with the project's parameter file, extra ``-p`` values and
+  remaps, and stops it with SIGINT.
+* :class:`Probe` is an rclpy node in its own Context, spinning in a thread, with waits on
+  matched endpoints and on predicates: never a fixed sleep.
+"""
+
+import itertools
+import os
+from pathlib import Path
+import signal
+import subprocess
+import threading
+import time
+
+from ament_index_python.packages import get_package_prefix
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+REPO = Path(__file__).resolve().parents[2]
+CONFIG = REPO / 'config'
+LOG_DIR = Path(os.environ.get('TEST_LOG_DIR', REPO / 'ros_ws' / 'log' / 'tests'))
+
+_domain_counter = itertools.count()
+
+
+def new_domain_id():
+    """A ROS_DOMAIN_ID no other test of this run uses (base from $TEST_DOMAIN_BASE)."""
+    base = int(os.environ.get('TEST_DOMAIN_BASE', '20'))
+    return base + next(_domain_counter) % 100
+
+
+def ros_env(domain_id, extra=None):
+    """The environment for a node process: localhost-only discovery in ``domain_id``."""
+    env = dict(os.environ)
+    env['ROS_DOMAIN_ID'] = str(domain_id)
+    env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    env['PYTHONUNBUFFERED'] = '1'
+    env.setdefault('RCUTILS_COLORIZED_OUTPUT', '0')
+    if extra:
+        env.update(extra)
+    return env
+
+
+def executable_path(package, executable):
+    """``<prefix>/lib/<package>/<executable>`` as ``ros2 run`` finds it via the ament index."""
+    path = Path(get_package_prefix(package)) / 'lib' / package / executable
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path} is not an executable')
+    return path
+
+
+def _format_value(value):
+    if isinstance(value, bool):
+        return 'true' if value else 'false'
+    if isinstance(value, (list, tuple)):
+        return '[' + ','.join(_format_value(v) for v in value) + ']'
+    return str(value)
+
+
+class NodeProcess:
+    """One node as a separate process; its output goes to a log file under ``LOG_DIR``."""
+
+    def __init__(self, package, executable, domain_id, params=None, params_file='default',
+                 remaps=None, name=None, env=None):
+        self.package = package
+        self.executable = executable
+        self.name = name or executable
+        if params_file == 'default':
+            params_file = CONFIG / f'{self.name}.yaml'
+            if not params_file.exists():
+                params_file = None
+        cmd = [str(executable_path(package, executable)), '--ros-args']
+        if params_file:
+            cmd += ['--params-file', str(params_file)]
+        for key, value in (params or {}).items():
+            cmd += ['-p', f'{key}:={_format_value(value)}']
+        for src, dst in (remaps or {}).items():
+            cmd += ['-r', f'{src}:={dst}']
+        self.cmd = cmd
+        LOG_DIR.mkdir(parents=True, exist_ok=True)
+        self.log_path = LOG_DIR / f'{self.name}_{domain_id}_{os.getpid()}.log'
+        self._log = open(self.log_path, 'w')
+        self.proc = subprocess.Popen(cmd, env=ros_env(domain_id, env), stdout=self._log,
+                                     stderr=subprocess.STDOUT, start_new_session=True)
+
+    def alive(self):
+        """True while the process runs."""
+        return self.proc.poll() is None
+
+    def stop(self, timeout=10.0):
+        """SIGINT, wait; SIGKILL if it hangs. Returns the exit code."""
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        self._log.close()
+        return self.proc.returncode
+
+    def kill(self):
+        """SIGKILL at once (a crash), then reap."""
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+        return self.proc.returncode
+
+    def output(self):
+        """Everything the process printed so far."""
+        self._log.flush()
+        return self.log_path.read_text(errors='replace')
+
+
+class Probe:
+    """A test-side rclpy node in a private Context, spinning in a background thread."""
+
+    def __init__(self, domain_id, name='test_probe'):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain_id)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._lock = threading.Lock()
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # context shut down while spinning
+                if not self.context.ok():
+                    return
+                raise
+
+    def close(self):
+        """Destroy the node and shut the private context down."""
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=2.0)
+
+    # -- endpoints ---------------------------------------------------------------------------
+
+    def publisher(self, msg_type, topic, qos=None):
+        """A reliable depth-10 publisher (or ``qos``)."""
+        return self.node.create_publisher(msg_type, topic, qos or QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE))
+
+    def recorder(self, msg_type, topic, qos=None, keep=100000):
+        """Subscribe and keep every message with its receive time: returns a :class:`Recorder`."""
+        rec = Recorder(keep)
+        rec.subscription = self.node.create_subscription(
+            msg_type, topic, rec.add, qos or QoSProfile(
+                depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        return rec
+
+    def client(self, srv_type, name):
+        """A service client."""
+        return self.node.create_client(srv_type, name)
+
+    def call(self, client, request, timeout=10.0):
+        """Wait for the service, call it, return the response (``TimeoutError`` otherwise)."""
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f'service {client.srv_name} not available')
+        future = client.call_async(request)
+        wait_for(future.done, timeout, f'response of {client.srv_name}')
+        return future.result()
+
+    def wait_for_subscribers(self, publisher, count=1, timeout=20.0):
+        """Block until ``publisher`` is matched by ``count`` subscriptions."""
+        wait_for(lambda: publisher.get_subscription_count() >= count, timeout,
+                 f'{count} subscriber(s) on {publisher.topic_name}')
+
+    def wait_for_publishers(self, recorder, count=1, timeout=20.0):
+        """Block until the recorder's subscription is matched by ``count`` publishers."""
+        wait_for(lambda: recorder.subscription.get_publisher_count() >= count, timeout,
+                 f'{count} publisher(s) on {recorder.subscription.topic_name}')
+
+
+class Recorder:
+    """Messages of one subscription, with their receive times (monotonic s)."""
+
+    def __init__(self, keep):
+        self.keep = keep
+        self.messages = []
+        self.times = []
+        self.subscription = None
+        self._lock = threading.Lock()
+
+    def add(self, msg):
+        with self._lock:
+            self.messages.append(msg)
+            self.times.append(time.monotonic())
+            if len(self.messages) > self.keep:
+                del self.messages[0]
+                del self.times[0]
+
+    def __len__(self):
+        return len(self.messages)
+
+    def last(self):
+        """The newest message, or None."""
+        with self._lock:
+            return self.messages[-1] if self.messages else None
+
+    def snapshot(self):
+        """A copy of the message list."""
+        with self._lock:
+            return list(self.messages)
+
+    def clear(self):
+        with self._lock:
+            self.messages.clear()
+            self.times.clear()
+
+    def wait(self, count=1, timeout=20.0):
+        """Block until at least ``count`` messages arrived; returns the newest."""
+        wait_for(lambda: len(self.messages) >= count, timeout,
+                 f'{count} message(s) on {self.subscription.topic_name}')
+        return self.last()
+
+
+def wait_for(predicate, timeout, what='condition', period=0.02):
+    """Poll ``predicate`` until true; ``TimeoutError`` naming ``what`` after ``timeout`` s."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return
+        time.sleep(period)
+    if predicate():
+        return
+    raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
