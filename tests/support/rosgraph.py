@@ -30,9 +30,14 @@ _domain_counter = itertools.count()
 
 
 def new_domain_id():
-    """A ROS_DOMAIN_ID no other test of this run uses (base from $TEST_DOMAIN_BASE)."""
+    """A ROS_DOMAIN_ID no other test of this run uses.
+
+    IDs run from $TEST_DOMAIN_BASE (20) over $TEST_DOMAIN_SPAN (100) values, so that several
+    test runs on one machine can each keep to a range of their own.
+    """
     base = int(os.environ.get('TEST_DOMAIN_BASE', '20'))
-    return base + next(_domain_counter) % 100
+    span = int(os.environ.get('TEST_DOMAIN_SPAN', '100'))
+    return base + next(_domain_counter) % span
 
 
 def ros_env(domain_id, extra=None):
