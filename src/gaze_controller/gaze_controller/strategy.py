@@ -1,0 +1,187 @@
+"""The gaze strategy interface: one desired eye / head / base pose per target point.
+
+A strategy turns a 3D target (base_link, m) and the measured head joints (rad) into a
+:class:`GazeCommand`. The controller around it (target timeout, one-camera servoing, mode,
+clamping, latency) is strategy independent, so a strategy only solves geometry and its own
+dynamics. Pure Python (numpy): no rclpy here.
+
+Adding a strategy takes three steps:
+
+1. subclass :class:`GazeStrategy`, list its parameters in ``PARAMETERS`` (a tuple of
+   :class:`ParameterSpec`; name them ``<strategy>.<name>`` so they nest in the YAML file under
+   the strategy's name) and read them from ``params`` in ``__init__``;
+2. call ``register_strategy('<strategy>', TheClass)`` at the bottom of its module;
+3. list the module in :data:`STRATEGY_MODULES` (the node imports each entry once).
+
+The node declares every registered strategy's parameters, picks one by its ``strategy``
+parameter and, when that parameter changes at run time, builds the new strategy and calls
+``reset(q_measured)`` so that the commands continue from the measured pose without a jump.
+
+Conventions: joint vectors are in ``HEAD_JOINTS`` order with URDF signs (pan positive turns
+left, tilt positive looks down), radians. Base motions are relative to base_link at the instant
+the target was measured (``base_driver/goal`` semantics): ``base_yaw`` about z (positive left),
+``base_forward`` along x (m), rotate first, then drive; zero and zero means hold.
+"""
+
+from dataclasses import dataclass, field
+import importlib
+
+import numpy as np
+
+__all__ = [
+    'LEVELS',
+    'ParameterSpec',
+    'BaseState',
+    'GazeCommand',
+    'GazeStrategy',
+    'STRATEGIES',
+    'STRATEGY_MODULES',
+    'register_strategy',
+    'load_strategies',
+    'make_strategy',
+]
+
+#: Acting levels of a command, cheapest first (paper 002's minimal-resource order).
+LEVELS = ('eyes', 'head', 'base')
+
+#: Modules that register strategies; the node imports each once (``load_strategies``).
+STRATEGY_MODULES = (
+    'gaze_controller.hierarchy',
+    'gaze_controller.virtual_mechanism',
+)
+
+
+@dataclass(frozen=True)
+class ParameterSpec:
+    """A node parameter a strategy needs: default, description, unit and validation rule.
+
+    The node declares it with ``head_kinematics.ros_utils.declare_parameter`` (which refuses a
+    value outside ``[min_value, max_value]`` or ``choices``), so a strategy receives only
+    validated values. ``default``'s Python type (float, int, bool, str) is the parameter type.
+    """
+
+    name: str
+    default: object
+    description: str
+    unit: str = ''
+    min_value: float = None
+    max_value: float = None
+    choices: tuple = None
+
+
+@dataclass(frozen=True)
+class BaseState:
+    """What the base may do this cycle and how it moves now (from the wheel joint states).
+
+    ``mode`` is ``'track'`` (in-situ: the base may only rotate) or ``'approach'`` (rotate to
+    face the target, then drive straight). ``yaw_rate`` (rad/s, positive left) and
+    ``forward_velocity`` (m/s) are the measured base motion, zero when unknown.
+    """
+
+    mode: str = 'track'
+    yaw_rate: float = 0.0
+    forward_velocity: float = 0.0
+
+
+@dataclass
+class GazeCommand:
+    """One solved desired pose.
+
+    Attributes
+    ----------
+    head : ndarray, shape (6,)
+        Desired head joint positions (rad, HEAD_JOINTS order, URDF signs), inside the joint
+        ranges (the controller clamps again and reports if a strategy does not).
+    base_yaw : float
+        Desired base rotation (rad, positive left) relative to base_link at the target's stamp.
+    base_forward : float
+        Desired straight run (m) after the rotation, relative to the same base_link.
+    level : str
+        The most expensive level acting: ``'eyes'``, ``'head'`` or ``'base'``.
+    diagnostics : dict
+        Free-form ``{name: float or str}`` values the node copies into ``gaze/status``.
+    """
+
+    head: np.ndarray
+    base_yaw: float = 0.0
+    base_forward: float = 0.0
+    level: str = 'eyes'
+    diagnostics: dict = field(default_factory=dict)
+
+
+class GazeStrategy:
+    """Base class of a gaze strategy (see the module docstring for how to add one).
+
+    Parameters
+    ----------
+    model : head_kinematics.robot_model.HeadModel
+        The robot's kinematic model (joint ranges, camera poses, intrinsics).
+    params : dict
+        Validated values of every node parameter by name (the shared ones such as
+        ``eye_policy`` and this strategy's own ``PARAMETERS``). Raise ``ValueError`` naming the
+        parameter for a combination that cannot work; the node then refuses it.
+    """
+
+    #: Parameters the node declares for this strategy (tuple of ParameterSpec).
+    PARAMETERS = ()
+
+    def __init__(self, model, params):
+        self.model = model
+        self.params = dict(params)
+
+    def reset(self, q_measured):
+        """Forget any internal state and continue from the measured head joints (6,) (rad)."""
+
+    def solve(self, target_base, q_measured, base_state, dt, t):
+        """Desired pose for a target.
+
+        Parameters
+        ----------
+        target_base : ndarray, shape (3,)
+            Target position (m) in base_link at the instant ``t`` (s).
+        q_measured : ndarray, shape (6,)
+            Measured head joints (rad) at that instant.
+        base_state : BaseState
+            Mode and measured base motion.
+        dt : float
+            Time (s) since the previous call (0 on the first call after ``reset``).
+        t : float
+            The target's stamp (s).
+
+        Returns
+        -------
+        GazeCommand
+        """
+        raise NotImplementedError
+
+
+#: Registered strategies by name.
+STRATEGIES = {}
+
+
+def register_strategy(name, cls):
+    """Register a GazeStrategy subclass under the ``strategy`` parameter value ``name``."""
+    if not (isinstance(cls, type) and issubclass(cls, GazeStrategy)):
+        raise TypeError(f'{cls!r} is not a GazeStrategy subclass')
+    STRATEGIES[name] = cls
+    return cls
+
+
+def load_strategies():
+    """Import every module of STRATEGY_MODULES that exists; return the registry (name -> class)."""
+    for module in STRATEGY_MODULES:
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as exc:
+            # A strategy module not written yet is simply absent from the registry.
+            if exc.name != module:
+                raise
+    return STRATEGIES
+
+
+def make_strategy(name, model, params):
+    """A new strategy instance by registered name; ValueError names the known ones."""
+    registry = load_strategies()
+    if name not in registry:
+        raise ValueError(f'unknown strategy {name!r}; registered: {sorted(registry)}')
+    return registry[name](model, params)
