@@ -1,0 +1,59 @@
+"""Every executable resolves as `ros2 run` resolves it, starts, and exits cleanly on SIGINT.
+
+`ros2 run <pkg> <exe>` looks the package up in the ament index (AMENT_PREFIX_PATH) and runs
+`<prefix>/lib/<pkg>/<exe>`; this test does exactly that with ament_index_python.
+"""
+
+import os
+from pathlib import Path
+
+from ament_index_python.packages import get_package_prefix, get_packages_with_prefixes
+import pytest
+from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+
+pytestmark = pytest.mark.integration
+
+EXECUTABLES = [
+    ('sim_bridge', 'sim_bridge', 'sim_bridge'),
+    ('stereo_perception', 'stereo_perception', 'stereo_perception'),
+    ('gaze_controller', 'gaze_controller', 'gaze_controller'),
+    ('base_driver', 'base_driver', 'base_driver'),
+    ('head_kinematics', 'head_state_publisher', 'head_state_publisher'),
+]
+
+
+@pytest.mark.parametrize('package,executable,node_name', EXECUTABLES)
+def test_executable_resolves_through_the_ament_index(package, executable, node_name):
+    assert package in get_packages_with_prefixes()
+    prefix = Path(get_package_prefix(package))
+    assert str(prefix) in os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)
+    marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / package
+    assert marker.is_file()
+    exe = prefix / 'lib' / package / executable
+    assert exe.is_file() and os.access(exe, os.X_OK)
+    assert (prefix / 'share' / package / 'package.xml').is_file()
+    assert (prefix / 'share' / package / 'config' / f'{node_name}.yaml').is_file()
+
+
+@pytest.fixture(scope='module')
+def probe_domain():
+    domain = new_domain_id()
+    probe = Probe(domain, name='executables_probe')
+    yield probe, domain
+    probe.close()
+
+
+@pytest.mark.parametrize('package,executable,node_name', EXECUTABLES)
+def test_executable_starts_and_exits_cleanly_on_sigint(probe_domain, package, executable,
+                                                       node_name):
+    probe, domain = probe_domain
+    proc = NodeProcess(package, executable, domain)
+    try:
+        wait_for(lambda: node_name in probe.node.get_node_names() or not proc.alive(), 30.0,
+                 f'node {node_name} in the graph')
+        assert proc.alive(), proc.output()
+    finally:
+        code = proc.stop()
+    out = proc.output()
+    assert code == 0, out
+    assert 'Traceback' not in out, out
