@@ -1,0 +1,354 @@
+"""The simulated world: the robot of the description, a textured floor, the target, two cameras.
+
+No rclpy here. :class:`SimWorld` owns one headless PyBullet client (``DIRECT``, TinyRenderer).
+The head joints are kinematic (the stepper model decides where they are); the wheels are
+velocity-limited position servos that move the base through wheel-ground contact only.
+
+Frames: ``world`` is the simulator frame, the robot starts at its origin facing +x.
+Quaternions are in ROS / Bullet order (x, y, z, w).
+"""
+
+import math
+from pathlib import Path
+import tempfile
+
+import numpy as np
+import pybullet
+from pybullet_utils import bullet_client
+
+from head_kinematics.description import (ALL_JOINTS, HEAD_JOINTS, load_description,
+                                         urdf_from_description, WHEEL_JOINTS)
+from head_kinematics.transforms import (invert_transform, matrix_from_quaternion_xyzw,
+                                        quaternion_xyzw_from_matrix, transform_from)
+
+from .render import (checkerboard_texture, depth_from_gl_buffer, FloorLayer,
+                     projection_matrix_from_K, view_matrix_from_camera2world)
+from .servo import WheelServo
+
+__all__ = [
+    'TARGET_RADIUS',
+    'TARGET_RGBA',
+    'TARGET_TYPES',
+    'SimWorld',
+]
+
+#: Radius (m) of the default target, a saturated red sphere (robot.md).
+TARGET_RADIUS = 0.04
+#: Colour of the sphere target (RGBA, 0..1).
+TARGET_RGBA = (1.0, 0.0, 0.0, 1.0)
+#: Target types the world can show.
+TARGET_TYPES = ('sphere', 'checkerboard')
+#: The printed checkerboard: squares per side and square size (m); it faces the robot.
+CHECKER_SQUARES = (7, 5)
+CHECKER_SQUARE_SIZE = 0.03
+
+# Near / far clip planes (m) of the rendered cameras.
+_NEAR = 0.02
+_FAR = 30.0
+# Floor checker square size (m) and how far (m) the cameras see the floor.
+_FLOOR_SQUARE = 0.5
+_FLOOR_EXTENT = 25.0
+
+
+def _write_png(path, rgb):
+    """Write an RGB image as PNG (PyBullet textures load from files)."""
+    import cv2  # only here: the world needs OpenCV just for writing its textures
+    if not cv2.imwrite(str(path), np.ascontiguousarray(rgb[:, :, ::-1])):
+        raise OSError(f'could not write {path}')
+
+
+class SimWorld:
+    """One headless PyBullet world with the robot, a floor, a target and two cameras.
+
+    Parameters
+    ----------
+    description : RobotDescription, optional
+        Defaults to :func:`head_kinematics.description.load_description`.
+    dt : float
+        Physics time step, s (fixed).
+    target_type : str
+        ``'sphere'`` (red, r = 0.04 m) or ``'checkerboard'`` (printed, facing the robot).
+    """
+
+    def __init__(self, description=None, dt=1.0 / 240.0, target_type='sphere'):
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and 0.0 < dt <= 0.02):
+            raise ValueError(f'dt must be in (0, 0.02] s, got {dt!r}')
+        if target_type not in TARGET_TYPES:
+            raise ValueError(f'target_type must be one of {TARGET_TYPES}, got {target_type!r}')
+        self.description = description if description is not None else load_description()
+        self.dt = float(dt)
+        self.target_type = target_type
+        self.time = 0.0
+        self._tmp = tempfile.TemporaryDirectory(prefix='sim_bridge_')
+        self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._build()
+
+    # -- construction ------------------------------------------------------------------------
+
+    def _build(self):
+        c = self._client
+        d = self.description
+        c.resetSimulation()
+        c.setGravity(0.0, 0.0, -9.81)
+        c.setPhysicsEngineParameter(fixedTimeStep=self.dt, numSolverIterations=50,
+                                    numSubSteps=0, deterministicOverlappingPairs=1)
+        tmp = Path(self._tmp.name)
+        urdf = tmp / 'robot.urdf'
+        urdf.write_text(urdf_from_description(d), encoding='utf-8')
+        self._floor = self._make_floor()
+        self._robot = c.loadURDF(str(urdf), basePosition=(0.0, 0.0, 0.0),
+                                 flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
+        self._joint_index = {}
+        self._link_index = {}
+        for i in range(c.getNumJoints(self._robot)):
+            info = c.getJointInfo(self._robot, i)
+            self._joint_index[info[1].decode()] = i
+            self._link_index[info[12].decode()] = i
+        missing = [n for n in ALL_JOINTS if n not in self._joint_index]
+        if missing:
+            raise RuntimeError(f'robot URDF lacks joints {missing}')
+        self._head_idx = [self._joint_index[n] for n in HEAD_JOINTS]
+        self._wheel_idx = [self._joint_index[n] for n in WHEEL_JOINTS]
+        self._camera_link = {s: self._link_index[d.cameras[s].frame] for s in ('left', 'right')}
+        inertial = c.getDynamicsInfo(self._robot, -1)
+        # Bullet places a body by its centre of mass; base_link is the URDF frame.
+        self._com_in_base = transform_from(
+            matrix_from_quaternion_xyzw(inertial[4]), inertial[3])
+        self._tune_contacts()
+        self._make_target(tmp)
+        self._K = {s: d.cameras[s].K for s in ('left', 'right')}
+        self._size = {s: (d.cameras[s].width, d.cameras[s].height) for s in ('left', 'right')}
+        self._projection = {s: projection_matrix_from_K(self._K[s], *self._size[s],
+                                                        near=_NEAR, far=_FAR)
+                            for s in ('left', 'right')}
+        self._floor_layer = {s: FloorLayer(self._K[s], *self._size[s], square=_FLOOR_SQUARE,
+                                           extent=_FLOOR_EXTENT) for s in ('left', 'right')}
+        self._servo = WheelServo(d.base.wheel_max_velocity, d.base.wheel_max_acceleration,
+                                 self.dt)
+        self.reset()
+
+    def _make_floor(self):
+        c = self._client
+        # Collision only: the cameras draw the floor as a plane (render.FloorLayer), which is
+        # exact and far cheaper than TinyRenderer shading every floor pixel.
+        floor = c.createMultiBody(0.0, c.createCollisionShape(pybullet.GEOM_PLANE), -1)
+        c.changeDynamics(floor, -1, lateralFriction=1.0, spinningFriction=0.0,
+                         rollingFriction=0.0, restitution=0.0)
+        # Without a visual, TinyRenderer would draw the collision plane: hide it.
+        c.changeVisualShape(floor, -1, rgbaColor=(1.0, 1.0, 1.0, 0.0))
+        return floor
+
+    def _tune_contacts(self):
+        c = self._client
+        r = self._robot
+        # Wheels grip; the ball casters carry part of the load but no friction, so they
+        # neither drag nor stop the base from turning in place.
+        for name in WHEEL_JOINTS:
+            c.changeDynamics(r, self._joint_index[name], lateralFriction=1.2,
+                             spinningFriction=0.0, rollingFriction=0.0, restitution=0.0)
+        for name in ('front_caster', 'rear_caster'):
+            if name in self._joint_index:
+                c.changeDynamics(r, self._joint_index[name], lateralFriction=0.0,
+                                 spinningFriction=0.0, rollingFriction=0.0, restitution=0.0)
+        c.changeDynamics(r, -1, lateralFriction=0.0, linearDamping=0.0, angularDamping=0.0)
+        for i in range(c.getNumJoints(r)):
+            c.changeDynamics(r, i, linearDamping=0.0, angularDamping=0.0)
+
+    def _make_target(self, tmp):
+        c = self._client
+        if self.target_type == 'sphere':
+            visual = c.createVisualShape(pybullet.GEOM_SPHERE, radius=TARGET_RADIUS,
+                                         rgbaColor=TARGET_RGBA, specularColor=(0.0, 0.0, 0.0))
+            self._target = c.createMultiBody(0.0, -1, visual, basePosition=(1.5, 0.2, 1.25))
+        else:
+            nx, ny = CHECKER_SQUARES
+            border = 1
+            w = (nx + 2 * border) * CHECKER_SQUARE_SIZE
+            h = (ny + 2 * border) * CHECKER_SQUARE_SIZE
+            # A board in its own y-z plane, printed side toward -x (the board turns to face
+            # the robot); UVs so the texture is upright and unmirrored seen from there.
+            vertices = [[0.0, 0.5 * w, -0.5 * h], [0.0, -0.5 * w, -0.5 * h],
+                        [0.0, -0.5 * w, 0.5 * h], [0.0, 0.5 * w, 0.5 * h]]
+            uvs = [[0.0, 1.0], [1.0, 1.0], [1.0, 0.0], [0.0, 0.0]]
+            visual = c.createVisualShape(pybullet.GEOM_MESH, vertices=vertices,
+                                         indices=[0, 1, 2, 0, 2, 3, 0, 2, 1, 0, 3, 2],
+                                         uvs=uvs, normals=[[-1.0, 0.0, 0.0]] * 4)
+            self._target = c.createMultiBody(0.0, -1, visual, basePosition=(1.5, 0.2, 1.25))
+            tex_path = tmp / 'checkerboard.png'
+            _write_png(tex_path, checkerboard_texture(CHECKER_SQUARES, border=border))
+            c.changeVisualShape(self._target, -1, textureUniqueId=c.loadTexture(str(tex_path)),
+                                rgbaColor=(1.0, 1.0, 1.0, 1.0), specularColor=(0.0, 0.0, 0.0))
+
+    # -- state -------------------------------------------------------------------------------
+
+    def reset(self):
+        """Robot at the world origin facing +x, head at home, wheels at 0, time 0."""
+        c = self._client
+        base2world = np.eye(4)
+        com = base2world @ self._com_in_base
+        c.resetBasePositionAndOrientation(self._robot, com[:3, 3],
+                                          quaternion_xyzw_from_matrix(com[:3, :3]))
+        c.resetBaseVelocity(self._robot, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+        for i in range(c.getNumJoints(self._robot)):
+            c.resetJointState(self._robot, i, 0.0, 0.0)
+        for idx in self._wheel_idx:
+            c.setJointMotorControl2(self._robot, idx, pybullet.VELOCITY_CONTROL,
+                                    targetVelocity=0.0, force=0.0)
+        self._head_q = np.zeros(6)
+        self._head_qd = np.zeros(6)
+        self._wheel_target = np.zeros(2)
+        self._servo.reset(np.zeros(2))
+        self._apply_head()
+        self.time = 0.0
+        self.set_target_position((1.5, 0.2, 1.25))
+        # Let the base settle onto its wheels and casters so the first moves start from rest.
+        for _ in range(int(round(0.25 / self.dt))):
+            self._physics_step()
+        self.time = 0.0
+
+    def _apply_head(self):
+        c = self._client
+        for k, idx in enumerate(self._head_idx):
+            c.resetJointState(self._robot, idx, self._head_q[k], self._head_qd[k])
+            # Holding torque for the step: the steppers do not back-drive.
+            c.setJointMotorControl2(self._robot, idx, pybullet.POSITION_CONTROL,
+                                    targetPosition=self._head_q[k], force=200.0)
+
+    def _physics_step(self):
+        c = self._client
+        pos = np.array([c.getJointState(self._robot, i)[0] for i in self._wheel_idx])
+        vel = self._servo.command(self._wheel_target, pos)
+        for idx, v in zip(self._wheel_idx, vel):
+            c.setJointMotorControl2(self._robot, idx, pybullet.VELOCITY_CONTROL,
+                                    targetVelocity=float(v), force=self._wheel_torque)
+        c.stepSimulation()
+        # The steppers are kinematic: put the head exactly where the stepper model says.
+        self._apply_head()
+
+    #: Max wheel motor torque, N m.
+    _wheel_torque = 20.0
+
+    def step(self, n=1):
+        """Advance the physics by ``n`` fixed time steps (``n * dt`` s of simulated time)."""
+        for _ in range(int(n)):
+            self._physics_step()
+            self.time += self.dt
+
+    def set_head_joint_positions(self, q6, qd6=None):
+        """Put the six head joints (rad, HEAD_JOINTS order) there at once (kinematic)."""
+        q = np.asarray(q6, dtype=float)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise ValueError(f'q6 must be 6 finite angles in HEAD_JOINTS order, got {q6!r}')
+        qd = np.zeros(6) if qd6 is None else np.asarray(qd6, dtype=float)
+        if qd.shape != (6,) or not np.all(np.isfinite(qd)):
+            raise ValueError(f'qd6 must be 6 finite velocities, got {qd6!r}')
+        self._head_q = q.copy()
+        self._head_qd = qd.copy()
+        self._apply_head()
+
+    def set_wheel_targets(self, left, right):
+        """Absolute position targets (rad) of the wheel servos; reached at the servo's limits."""
+        target = np.array([left, right], dtype=float)
+        if not np.all(np.isfinite(target)):
+            raise ValueError(f'wheel targets must be finite, got {(left, right)!r}')
+        self._wheel_target = target
+
+    def wheel_targets(self):
+        """The current wheel position targets (rad), (left, right)."""
+        return self._wheel_target.copy()
+
+    def set_target_position(self, xyz):
+        """Put the target's centre at ``xyz`` (m, world); a checkerboard faces the robot."""
+        p = np.asarray(xyz, dtype=float)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValueError(f'target position must be 3 finite numbers, got {xyz!r}')
+        quat = (0.0, 0.0, 0.0, 1.0)
+        if self.target_type == 'checkerboard':
+            base = self.robot_pose()[0]
+            yaw = math.atan2(p[1] - base[1], p[0] - base[0])
+            quat = (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+        self._client.resetBasePositionAndOrientation(self._target, p, quat)
+
+    def joint_positions(self):
+        """Positions (rad) of all 8 joints in ALL_JOINTS order (head from the stepper model)."""
+        wheels = [self._client.getJointState(self._robot, i)[0] for i in self._wheel_idx]
+        return np.concatenate([self._head_q, wheels])
+
+    def joint_velocities(self):
+        """Velocities (rad/s) of all 8 joints in ALL_JOINTS order."""
+        wheels = [self._client.getJointState(self._robot, i)[1] for i in self._wheel_idx]
+        return np.concatenate([self._head_qd, wheels])
+
+    def robot_pose(self):
+        """``(xyz, quat_xyzw)`` of base_link in ``world`` (m)."""
+        T = self.base2world()
+        return T[:3, 3].copy(), quaternion_xyzw_from_matrix(T[:3, :3])
+
+    def base2world(self):
+        """base_link in ``world`` as a 4 x 4 transform."""
+        pos, orn = self._client.getBasePositionAndOrientation(self._robot)
+        com2world = transform_from(matrix_from_quaternion_xyzw(orn), pos)
+        return com2world @ invert_transform(self._com_in_base)
+
+    def target_pose(self):
+        """``(xyz, quat_xyzw)`` of the target in ``world`` (m)."""
+        pos, orn = self._client.getBasePositionAndOrientation(self._target)
+        return np.array(pos), np.array(orn)
+
+    def camera_poses_world(self):
+        """``(left_camera2world, right_camera2world)``: the optical frames in ``world`` (4 x 4)."""
+        out = []
+        for side in ('left', 'right'):
+            state = self._client.getLinkState(self._robot, self._camera_link[side],
+                                              computeForwardKinematics=True)
+            out.append(transform_from(matrix_from_quaternion_xyzw(state[5]), state[4]))
+        return tuple(out)
+
+    def camera_info(self, side):
+        """``(K (3 x 3), width, height)`` of one camera (px)."""
+        return self._K[side].copy(), *self._size[side]
+
+    def render(self, side, camera2world=None):
+        """RGB image (H, W, 3) uint8 of one camera, from its optical frame pose now."""
+        if camera2world is None:
+            camera2world = self.camera_poses_world()[0 if side == 'left' else 1]
+        w, h = self._size[side]
+        # A head lamp along the optical axis lights the sphere symmetrically about its centre
+        # as each camera sees it, so shading cannot shift the blob's centroid.
+        light = -np.asarray(camera2world)[:3, 2] + np.array([0.0, 0.0, 0.3])
+        _, _, rgba, depth_buffer, _ = self._client.getCameraImage(
+            w, h, viewMatrix=view_matrix_from_camera2world(camera2world),
+            projectionMatrix=self._projection[side], shadow=0,
+            lightDirection=(light / np.linalg.norm(light)).tolist(), lightColor=(1.0, 1.0, 1.0),
+            lightAmbientCoeff=0.6, lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0,
+            renderer=pybullet.ER_TINY_RENDERER,
+            flags=pybullet.ER_NO_SEGMENTATION_MASK)
+        objects = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
+        depth = depth_from_gl_buffer(np.reshape(depth_buffer, (h, w)), _NEAR, _FAR)
+        image, floor_depth = self._floor_layer[side].render(camera2world)
+        # The floor hides what lies below it; everything else TinyRenderer drew is in front.
+        front = depth < floor_depth
+        image[front] = objects[front]
+        return image
+
+    def render_stereo(self):
+        """``(left_rgb, right_rgb)``: both cameras rendered from the poses of this instant."""
+        left, right = self.camera_poses_world()
+        return self.render('left', left), self.render('right', right)
+
+    def close(self):
+        """Disconnect from the physics server and delete the temporary files."""
+        if self._client is not None:
+            try:
+                self._client.disconnect()
+            except pybullet.error:
+                pass
+            self._client = None
+        self._tmp.cleanup()
+
+    def __del__(self):
+        try:
+            self.close()
+        except Exception:  # interpreter shutdown: the server is gone already
+            pass
+
