@@ -8,11 +8,15 @@ Two frame conventions meet in this project:
 
 * REP-103 (every ROS message, the URDF): x forward, y left, z up; for optical frames z
   forward, x right, y down.
-* The papers' camera style (``gaze_math.md``): X right, Y down, Z forward for the head and the
-  eyes too; pan R_p(a) turns +Z toward +X (to the right), tilt R_t(a) turns +Z toward +Y (down).
+* The papers' camera style (``gaze_math.md``, paper 002): X right, Y down, Z forward for the
+  head and the eyes too; pan R_p(a) turns +Z toward +X (to the right), tilt R_t(a) turns +Z
+  toward +Y (down).
+* Paper 000's head style (Sharkey, Murray, Heuring): x left, y up, z forward for every frame
+  of the head, its optical frames included; pan is Rot(y, a) (positive turns left, like the
+  URDF), elevation Rot(x, -a) (positive looks up, the opposite of the URDF tilt).
 
-The conversion between them happens here, once (:func:`camstyle_from_rep103`,
-:func:`paper_angles_from_ros`).
+The conversions between them happen here, once (:func:`camstyle_from_rep103`,
+:func:`paper_angles_from_ros`, :func:`headstyle_from_rep103`).
 """
 
 import numpy as np
@@ -38,6 +42,14 @@ __all__ = [
     'ros_angles_from_paper',
     'paper_pan_matrix',
     'paper_tilt_matrix',
+    'REP103_TO_HEADSTYLE',
+    'headstyle_from_rep103',
+    'rep103_from_headstyle',
+    'HEADSTYLE_OPTICAL_TO_ROS_OPTICAL',
+    'angle_between',
+    'closest_points_on_lines',
+    'xyz_quaternion_xyzw_from_transform',
+    'transform_from_xyz_quaternion_xyzw',
 ]
 
 
@@ -122,7 +134,8 @@ def transform_from_xyz_rpy(xyz, rpy):
 
 
 def invert_transform(A2B):
-    """Inverse of a rigid transform, without a general matrix inverse."""
+    """Inverse of a rigid transform (4 x 4, or a stack (..., 4, 4)), without a general inverse."""
+    A2B = np.asarray(A2B, dtype=float)
     R = A2B[..., :3, :3]
     p = A2B[..., :3, 3]
     B2A = np.zeros_like(A2B)
@@ -134,7 +147,8 @@ def invert_transform(A2B):
 
 
 def transform_point(A2B, point):
-    """Map a point (3,) or points (N, 3) given in frame A into frame B."""
+    """Map a point (3,) or points (N, 3) given in frame A (m) into frame B (m)."""
+    A2B = np.asarray(A2B, dtype=float)
     point = np.asarray(point, dtype=float)
     return point @ A2B[:3, :3].T + A2B[:3, 3]
 
@@ -214,3 +228,72 @@ def paper_tilt_matrix(angle):
     """The paper's tilt R_t(a) (camera style): positive turns +Z toward +Y (down)."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, s], [0.0, -s, c]])
+
+
+# Rows are paper 000's head-style axes (x left, y up, z forward) written in REP-103 body axes:
+# x = y_rep, y = z_rep, z = x_rep.
+REP103_TO_HEADSTYLE = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+
+#: Paper 000's optical frame (x left, y up, z forward) -> the ROS optical frame (x right,
+#: y down, z forward): a half turn about the common z axis. ``ros_optical2base =
+#: headstyle_optical2base @ HEADSTYLE_OPTICAL_TO_ROS_OPTICAL``.
+HEADSTYLE_OPTICAL_TO_ROS_OPTICAL = np.diag([-1.0, -1.0, 1.0, 1.0])
+
+
+def headstyle_from_rep103(vec):
+    """Express a REP-103 vector (x fwd, y left, z up) in paper 000's axes (x left, y up, z fwd)."""
+    return np.asarray(vec, dtype=float) @ REP103_TO_HEADSTYLE.T
+
+
+def rep103_from_headstyle(vec):
+    """Express a paper-000 head-style vector (x left, y up, z forward) in REP-103 axes."""
+    return np.asarray(vec, dtype=float) @ REP103_TO_HEADSTYLE
+
+
+def angle_between(u, v):
+    """Angle (rad, in [0, pi]) between two vectors (3,); accurate near 0 and pi (atan2 form)."""
+    u = np.asarray(u, dtype=float)
+    v = np.asarray(v, dtype=float)
+    return float(np.arctan2(np.linalg.norm(np.cross(u, v)), np.dot(u, v)))
+
+
+def closest_points_on_lines(p1, d1, p2, d2, parallel_tol=1e-9):
+    """Parameters of the closest points of two lines ``p_i + t_i d_i``.
+
+    Parameters
+    ----------
+    p1, p2 : array-like, shape (3,)
+        A point of each line (m).
+    d1, d2 : array-like, shape (3,)
+        Unit directions of the lines.
+    parallel_tol : float
+        Lines whose directions differ by less than this angle (rad) count as parallel.
+
+    Returns
+    -------
+    tuple or None
+        ``(t1, t2)`` (m along each direction) of the two closest points, or None for parallel
+        lines (every point is then equally close and the closest points are undefined).
+    """
+    p1, d1, p2, d2 = (np.asarray(a, dtype=float) for a in (p1, d1, p2, d2))
+    b = float(d1 @ d2)
+    # 1 - cos^2 loses precision near parallel; the cross product keeps the true sine.
+    sine = float(np.linalg.norm(np.cross(d1, d2)))
+    if sine < parallel_tol:
+        return None
+    den = sine * sine
+    w = p1 - p2
+    d = float(d1 @ w)
+    e = float(d2 @ w)
+    return (b * e - d) / den, (e - b * d) / den
+
+
+def xyz_quaternion_xyzw_from_transform(A2B):
+    """``(xyz (3,) m, quaternion (4,) in ROS order x, y, z, w)`` of a 4 x 4 transform."""
+    A2B = np.asarray(A2B, dtype=float)
+    return A2B[:3, 3].copy(), quaternion_xyzw_from_matrix(A2B[:3, :3])
+
+
+def transform_from_xyz_quaternion_xyzw(xyz, q_xyzw):
+    """4 x 4 transform from a translation (3,) in m and a quaternion in ROS order (x, y, z, w)."""
+    return transform_from(matrix_from_quaternion_xyzw(q_xyzw), np.asarray(xyz, dtype=float))
