@@ -1,0 +1,635 @@
+"""Gaze strategy ``virtual_mechanism``: paper 001's weighted redundancy resolution.
+
+Each eye gets a virtual prismatic joint of length ``l`` along its optical axis; its tip is
+``x_vm = p_cam(q) + l z_cam(q)`` (``gaze_math.md`` section B). The task puts both tips on the
+3D target (6 rows). The joints form paper 001's branching tree, in this module's *VM order*::
+
+    [base_yaw (optional) | neck_pan, neck_tilt |
+     left_eye_pan, left_eye_tilt, l_left | right_eye_pan, right_eye_tilt, l_right]
+
+Control law (rad/s and m/s)::
+
+    q_dot = J# (r_dot + K_p e) + N q_dot_n,   J# = W^-1 J^T (J W^-1 J^T)^-1,   N = I - J# J
+
+with ``W`` diagonal (large for costly joints, so they move less: the weighted joint velocity
+``q_dot^T W q_dot`` is minimised) and ``e = r - x_vm`` for both tips.
+
+Design decisions:
+
+* Frame: everything is expressed in base_link at the target's stamp, so the base yaw joint is 0
+  there and its Jacobian column is ``z x x_vm`` (the neck axis is base_link's z axis).
+* Integration: the head joints and the virtual lengths integrate into an internal command
+  ``q_c`` (the stepper position targets), and the kinematics are evaluated at ``q_c``: the
+  steppers reach their targets within a step, while feeding back the measured joints would
+  close the loop around the perception and stepper latency. ``q_c`` is kept within
+  ``resync_threshold`` of the measured joints so a blocked joint cannot wind it up. The base is
+  not under position control here: its yaw enters the kinematics as measured (0), and the
+  commanded yaw rate integrates into the lead of the base goal over the measured heading
+  (``base_driver/goal`` semantics), bounded by ``max_base_lead``.
+* Bounds: each joint's rate is bounded by its speed limit and by what keeps it inside its range
+  over one cycle. A joint that would leave its bounds is fixed at the bound and the rest are
+  solved again (saturation in the null space), so fixation survives a saturated joint whenever
+  the free joints can still do the task.
+* Singularities: damped least squares, ``J# = W^-1 J^T (J W^-1 J^T + lambda^2 I)^-1``, with
+  ``lambda^2 = (1 - (s / s_0)^2) lambda_max^2`` when the smallest singular value ``s`` of
+  ``J W^-1/2`` falls below ``singular_threshold`` times its value at the nominal pose (home, a
+  target 1.5 m ahead); ``lambda_max = max_damping`` times that nominal value. The null-space
+  projector is always the exact (undamped, rank-truncated) one.
+* Target velocity ``r_dot``: least-squares straight-line fit of the target track over the last
+  ``velocity_window`` s, in a frame that does not turn with the base (the measured base yaw rate
+  is integrated); a jump larger than ``jump_distance`` restarts the track. For a target moving
+  at constant velocity the fit is exact, so the feedforward leaves no steady lag. The fitted
+  position is predicted ``prediction_time`` s ahead (perception and stepper latency).
+* Null-space tasks: ``posture`` (``q_dot_n = -K_n (q - q_0)`` on the neck and eyes),
+  ``joint_limits`` (the same pull, but only inside a ``limit_margin`` zone at each end of a
+  range), ``nod`` (paper 001 section 3.3: the neck tilt tracks ``A sin(2 pi f t)``, with its
+  velocity as feedforward; the other joints get 0) and ``none``. ``project_null_space = False``
+  adds ``q_dot_n`` without the projector (paper 001's "no redundancy exploitation" case).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .strategy import GazeCommand, GazeStrategy, ParameterSpec, register_strategy
+
+__all__ = [
+    'NULL_SPACE_TASKS',
+    'DEFAULT_WEIGHTS',
+    'vm_joint_names',
+    'weighted_pinv',
+    'null_space_projector',
+    'damping_factor',
+    'resolve_rates',
+    'posture_rates',
+    'joint_limit_rates',
+    'nod_rates',
+    'TargetTrack',
+    'VmStep',
+    'VirtualMechanismController',
+    'VirtualMechanismStrategy',
+]
+
+#: Secondary tasks the ``null_space`` parameter selects.
+NULL_SPACE_TASKS = ('posture', 'joint_limits', 'nod', 'none')
+
+#: Default diagonal of W in VM order with the base: base yaw >> neck > eyes, virtual lengths
+#: almost free (paper 001: [2 0.5 0.5 0.1 | 0.1 | 0.05 1e-5 | 0.05 1e-5] for a 4-DOF neck, a
+#: common eye tilt and two eye pans).
+DEFAULT_WEIGHTS = (10.0, 0.5, 0.5, 0.05, 0.05, 1e-5, 0.05, 0.05, 1e-5)
+
+# VM-order indices without the base; the base, when included, shifts them by one.
+_HEAD_FROM_VM = (0, 1, 2, 3, 5, 6)   # neck_pan, neck_tilt, l pan, l tilt, r pan, r tilt
+_LENGTHS_FROM_VM = (4, 7)
+
+
+def vm_joint_names(include_base=True):
+    """Names of the VM-order joints (``base_yaw`` first when included, ``*_length`` virtual)."""
+    head = ['neck_pan', 'neck_tilt', 'left_eye_pan', 'left_eye_tilt', 'left_length',
+            'right_eye_pan', 'right_eye_tilt', 'right_length']
+    return tuple((['base_yaw'] if include_base else []) + head)
+
+
+# -- linear algebra -------------------------------------------------------------------------
+
+
+def _check_jacobian(J, weights):
+    J = np.asarray(J, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    if J.ndim != 2 or w.shape != (J.shape[1],):
+        raise ValueError(f'J must be (m, n) and weights (n,), got {J.shape} and {w.shape}')
+    if not np.all(w > 0.0):
+        raise ValueError('weights must be positive')
+    return J, w
+
+
+def weighted_pinv(J, weights, damping=0.0):
+    """Weighted (damped) generalised inverse ``W^-1 J^T (J W^-1 J^T + damping^2 I)^-1``.
+
+    ``J`` is (m, n), ``weights`` the diagonal of W (n,), ``damping`` lambda in the units of the
+    singular values of ``J W^-1/2``. Computed by an SVD, so it also serves a rank-deficient J
+    (least squares). Returns ``(J_pinv (n, m), singular values of J W^-1/2 (m,))``, the latter
+    padded with zeros when n < m.
+    """
+    J, w = _check_jacobian(J, weights)
+    root = 1.0 / np.sqrt(w)
+    U, s, Vt = np.linalg.svd(J * root, full_matrices=False)
+    if damping > 0.0:
+        inv = s / (s * s + damping * damping)
+    else:
+        tol = max(J.shape) * np.finfo(float).eps * (s[0] if s.size else 0.0)
+        inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
+    J_pinv = (root[:, None] * Vt.T * inv) @ U.T
+    sigma = np.zeros(J.shape[0])
+    sigma[:s.size] = s
+    return J_pinv, sigma
+
+
+def null_space_projector(J, weights):
+    """Exact W-orthogonal null-space projector ``N = I - J# J`` (n, n) of the undamped J#."""
+    J_pinv, _ = weighted_pinv(J, weights)
+    return np.eye(J.shape[1]) - J_pinv @ J
+
+
+def damping_factor(sigma_min, sigma_threshold, max_damping):
+    """Damping lambda for the smallest singular value (0 above ``sigma_threshold``)."""
+    if sigma_threshold <= 0.0 or sigma_min >= sigma_threshold:
+        return 0.0
+    ratio = sigma_min / sigma_threshold
+    return float(max_damping * np.sqrt(1.0 - ratio * ratio))
+
+
+def resolve_rates(J, weights, task_rate, null_rate, lower_rate, upper_rate, *,
+                  project=True, sigma_threshold=0.0, max_damping=0.0):
+    """Joint rates ``J# task_rate + N null_rate`` inside per-joint rate bounds.
+
+    A joint that leaves ``[lower_rate, upper_rate]`` is fixed at the bound it crossed, its
+    contribution is moved to the task side and the free joints are solved again (at most n
+    passes), so the task is kept exactly while the free joints can still do it. With
+    ``project=False`` the null rate is added unprojected. Returns ``(q_dot (n,), damping,
+    sigma_min, saturated (n,) bool)``; damping and sigma_min are those of the last pass.
+    """
+    J, w = _check_jacobian(J, weights)
+    n = J.shape[1]
+    task_rate = np.asarray(task_rate, dtype=float)
+    null_rate = np.asarray(null_rate, dtype=float)
+    lo = np.asarray(lower_rate, dtype=float)
+    hi = np.asarray(upper_rate, dtype=float)
+    # A joint whose bounds coincide is locked from the start.
+    free = hi - lo > 1e-12
+    q_dot = np.where(free, 0.0, np.clip(0.0, lo, hi))
+    damping, sigma_min = 0.0, 0.0
+    for _ in range(n):
+        Jf = J[:, free]
+        b = task_rate - J[:, ~free] @ q_dot[~free]
+        _, sigma = weighted_pinv(Jf, w[free])
+        sigma_min = float(sigma[-1])
+        damping = damping_factor(sigma_min, sigma_threshold, max_damping)
+        J_pinv = weighted_pinv(Jf, w[free], damping)[0] if damping > 0.0 else _
+        rates = J_pinv @ b
+        if project:
+            rates = rates + null_space_projector(Jf, w[free]) @ null_rate[free]
+        else:
+            rates = rates + null_rate[free]
+        q_dot[free] = rates
+        excess = np.maximum(np.maximum(q_dot - hi, lo - q_dot), 0.0)
+        excess[~free] = 0.0
+        # Relative to the joint's rate span, so metres and radians compare.
+        span = np.where(np.isfinite(hi - lo), np.maximum(hi - lo, 1e-9), 1.0)
+        worst = int(np.argmax(excess / span))
+        if excess[worst] <= 1e-12:
+            break
+        q_dot[worst] = np.clip(q_dot[worst], lo[worst], hi[worst])
+        free[worst] = False
+        if not free.any():
+            break
+    return np.clip(q_dot, lo, hi), damping, sigma_min, ~free
+
+
+# -- null-space tasks ----------------------------------------------------------------------
+
+
+def posture_rates(q, q0, gain):
+    """Posture task ``-K_n (q - q_0)`` (rad/s) for joints ``q`` (rad), gain in 1/s."""
+    return -float(gain) * (np.asarray(q, dtype=float) - np.asarray(q0, dtype=float))
+
+
+def joint_limit_rates(q, lower, upper, margin, gain):
+    """Push (rad/s) out of the end zones of the ranges: ``-K_n`` times the depth in the zone.
+
+    ``margin`` is the zone's width as a fraction (0, 0.5] of each range; inside the middle the
+    rate is 0, so the task does not pull joints to a posture.
+    """
+    q = np.asarray(q, dtype=float)
+    lower = np.asarray(lower, dtype=float)
+    upper = np.asarray(upper, dtype=float)
+    width = margin * (upper - lower)
+    depth_hi = np.maximum(q - (upper - width), 0.0)
+    depth_lo = np.maximum((lower + width) - q, 0.0)
+    return float(gain) * (depth_lo - depth_hi)
+
+
+def nod_rates(q_tilt, phase_time, amplitude, frequency, gain):
+    """Neck-tilt nod rate (rad/s): track ``A sin(2 pi f t)`` with feedforward (paper 001, 13)."""
+    omega = 2.0 * np.pi * frequency
+    desired = amplitude * np.sin(omega * phase_time)
+    return amplitude * omega * np.cos(omega * phase_time) + gain * (desired - q_tilt)
+
+
+# -- target track --------------------------------------------------------------------------
+
+
+class TargetTrack:
+    """Position and velocity of the target by a least-squares line over a time window.
+
+    Points are given in a frame that does not turn with the base. The fit ``p(t) = a + b (t -
+    t_last)`` over the samples of the last ``window`` s gives the smoothed position ``a`` and the
+    velocity ``b`` (0 until ``min_samples`` points are there). A point farther than
+    ``jump_distance`` (m) from the prediction, or a gap longer than the window, restarts the
+    track (a new target or a saccade test is not smeared into a velocity).
+    """
+
+    def __init__(self, window=0.4, min_samples=3, jump_distance=0.15):
+        if window <= 0.0 or min_samples < 2 or jump_distance <= 0.0:
+            raise ValueError('window and jump_distance must be > 0 and min_samples >= 2')
+        self.window = float(window)
+        self.min_samples = int(min_samples)
+        self.jump_distance = float(jump_distance)
+        self.clear()
+
+    def clear(self):
+        """Forget every sample."""
+        self._t = []
+        self._p = []
+
+    def add(self, t, point):
+        """Add the target ``point`` (3,) (m) measured at ``t`` (s)."""
+        point = np.asarray(point, dtype=float)
+        if self._t:
+            if t <= self._t[-1] - 1e-9 or t - self._t[-1] > self.window:
+                self.clear()
+            else:
+                pos, vel = self.estimate()
+                if np.linalg.norm(pos + vel * (t - self._t[-1]) - point) > self.jump_distance:
+                    self.clear()
+        if self._t and abs(t - self._t[-1]) < 1e-9:
+            self._p[-1] = point
+            return
+        self._t.append(float(t))
+        self._p.append(point)
+        while self._t[-1] - self._t[0] > self.window:
+            del self._t[0]
+            del self._p[0]
+
+    def estimate(self):
+        """``(position (3,), velocity (3,))`` at the newest sample; velocity 0 if too few."""
+        if not self._t:
+            raise ValueError('the track is empty')
+        if len(self._t) < self.min_samples:
+            return self._p[-1].copy(), np.zeros(3)
+        t = np.asarray(self._t) - self._t[-1]
+        P = np.asarray(self._p)
+        A = np.column_stack([np.ones_like(t), t])
+        coef, *_ = np.linalg.lstsq(A, P, rcond=None)
+        return coef[0], coef[1]
+
+
+# -- controller ----------------------------------------------------------------------------
+
+
+@dataclass
+class VmStep:
+    """One control cycle's result.
+
+    ``head`` (6,) stepper targets (rad, HEAD_JOINTS order); ``base_yaw`` the base goal (rad)
+    relative to base_link at the target's stamp; ``q_dot`` joint rates in VM order; ``tips``
+    (2, 3) virtual-link tips and ``error`` (6,) task error ``r - x_vm`` (m) before the step;
+    ``lengths`` (2,) virtual lengths (m); ``damping`` relative to the nominal singular value,
+    ``sigma_ratio`` smallest singular value over the nominal one; ``saturated`` VM-order mask.
+    """
+
+    head: np.ndarray
+    base_yaw: float
+    q_dot: np.ndarray
+    tips: np.ndarray
+    error: np.ndarray
+    lengths: np.ndarray
+    damping: float
+    sigma_ratio: float
+    saturated: np.ndarray
+
+
+class VirtualMechanismController:
+    """The pure control loop of the ``virtual_mechanism`` strategy (see the module docstring).
+
+    Parameters
+    ----------
+    model : HeadModel
+        Kinematics used for control (may carry deliberate ``joint_offsets``).
+    include_base : bool
+        Whether the base yaw is a joint of the tree.
+    weights : sequence of float
+        Diagonal of W in VM order (9 with the base, 8 without; all > 0).
+    gain : float
+        K_p (1/s) of the task error.
+    null_space : str
+        One of :data:`NULL_SPACE_TASKS`.
+    null_gain : float
+        K_n (1/s) of the null-space task.
+    posture : sequence of float
+        q_0 (6,) for ``posture`` (rad, HEAD_JOINTS order).
+    project_null_space : bool
+        False adds the null-space rates without the projector.
+    """
+
+    def __init__(self, model, *, include_base=True, weights=DEFAULT_WEIGHTS, gain=5.0,
+                 null_space='posture', null_gain=1.0, posture=(0.0,) * 6, limit_margin=0.2,
+                 nod_amplitude=0.15, nod_frequency=0.25, project_null_space=True,
+                 singular_threshold=0.05, max_damping=0.05, min_length=0.1, max_length=20.0,
+                 max_length_rate=10.0, velocity_scale=0.95, max_base_rate=1.0,
+                 max_base_lead=0.5, velocity_window=0.4, jump_distance=0.15,
+                 prediction_time=0.0, resync_threshold=0.15, max_dt=0.2):
+        self.model = model
+        self.include_base = bool(include_base)
+        n = 9 if self.include_base else 8
+        self.weights = np.asarray(weights, dtype=float)
+        if self.weights.shape != (n,) or not np.all(np.isfinite(self.weights)) or not np.all(
+                self.weights > 0.0):
+            raise ValueError(f'weights must be {n} positive numbers in the order '
+                             f'{list(vm_joint_names(self.include_base))}, got {list(weights)}')
+        if null_space not in NULL_SPACE_TASKS:
+            raise ValueError(f'null_space must be one of {NULL_SPACE_TASKS}, got {null_space!r}')
+        if not 0.0 < limit_margin <= 0.5:
+            raise ValueError(f'limit_margin must be in (0, 0.5], got {limit_margin}')
+        if not 0.0 < min_length < max_length:
+            raise ValueError(f'need 0 < min_length < max_length, got {min_length}, {max_length}')
+        self.posture = np.asarray(posture, dtype=float)
+        if self.posture.shape != (6,):
+            raise ValueError(f'posture must have 6 values (HEAD_JOINTS), got {list(posture)}')
+        self.gain = float(gain)
+        self.null_space = null_space
+        self.null_gain = float(null_gain)
+        self.limit_margin = float(limit_margin)
+        self.nod_amplitude = float(nod_amplitude)
+        self.nod_frequency = float(nod_frequency)
+        self.project_null_space = bool(project_null_space)
+        self.min_length = float(min_length)
+        self.max_length = float(max_length)
+        self.max_length_rate = float(max_length_rate)
+        self.velocity_scale = float(velocity_scale)
+        self.max_base_rate = float(max_base_rate)
+        self.max_base_lead = float(max_base_lead)
+        self.prediction_time = float(prediction_time)
+        self.resync_threshold = float(resync_threshold)
+        self.max_dt = float(max_dt)
+        self.track = TargetTrack(velocity_window, 3, jump_distance)
+        off = 1 if self.include_base else 0
+        self._head_idx = np.array(_HEAD_FROM_VM) + off
+        self._len_idx = np.array(_LENGTHS_FROM_VM) + off
+        self._sigma_nominal = self._nominal_sigma()
+        self.singular_threshold = float(singular_threshold)
+        self.max_damping = float(max_damping)
+        self.reset(np.zeros(6))
+
+    def _nominal_sigma(self):
+        target = np.array([1.5, 0.0, 1.25])
+        q = np.zeros(6)
+        lengths = self._lengths_towards(q, target)
+        J = self.model.vm_jacobian(q, lengths, include_base=self.include_base)
+        return float(weighted_pinv(J, self.weights)[1][-1])
+
+    def _lengths_towards(self, q_head, target):
+        return np.clip(self.model.vm_lengths(q_head, target), self.min_length, self.max_length)
+
+    def reset(self, q_head):
+        """Continue from head joints ``q_head`` (6,) (rad): no lead, no track, lengths unset."""
+        self.q_c = np.array(q_head, dtype=float)
+        self.lengths = None
+        self.base_lead = 0.0
+        self.heading = 0.0
+        self.t0 = None
+        self.track.clear()
+
+    def _null_rates(self, q_vm, phase_time):
+        rates = np.zeros_like(q_vm)
+        head = q_vm[self._head_idx]
+        if self.null_space == 'posture':
+            rates[self._head_idx] = posture_rates(head, self.posture, self.null_gain)
+        elif self.null_space == 'joint_limits':
+            rates[self._head_idx] = joint_limit_rates(
+                head, self.model.lower, self.model.upper, self.limit_margin, self.null_gain)
+        elif self.null_space == 'nod':
+            tilt = self._head_idx[1]
+            rates[tilt] = nod_rates(q_vm[tilt], phase_time, self.nod_amplitude,
+                                    self.nod_frequency, self.null_gain)
+        return rates
+
+    def _rate_bounds(self, dt):
+        n = self.weights.size
+        lo, hi = np.full(n, -np.inf), np.full(n, np.inf)
+        vmax = self.velocity_scale * self.model.max_velocity
+        hi[self._head_idx] = np.minimum(vmax, (self.model.upper - self.q_c) / dt)
+        lo[self._head_idx] = np.maximum(-vmax, (self.model.lower - self.q_c) / dt)
+        hi[self._len_idx] = np.minimum(self.max_length_rate,
+                                       (self.max_length - self.lengths) / dt)
+        lo[self._len_idx] = np.maximum(-self.max_length_rate,
+                                       (self.min_length - self.lengths) / dt)
+        if self.include_base:
+            lo[0], hi[0] = -self.max_base_rate, self.max_base_rate
+        # q_c stays inside the ranges, so standing still is always allowed.
+        return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
+
+    def step(self, target_base, q_measured, yaw_rate, dt, t):
+        """One control cycle; returns a :class:`VmStep`.
+
+        ``target_base`` (3,) m in base_link at ``t`` (s); ``q_measured`` (6,) rad at ``t``;
+        ``yaw_rate`` the measured base yaw rate (rad/s); ``dt`` s since the previous call.
+        """
+        target_base = np.asarray(target_base, dtype=float)
+        q_measured = np.asarray(q_measured, dtype=float)
+        dt = min(max(float(dt), 0.0), self.max_dt)
+        if self.t0 is None:
+            self.t0 = float(t)
+        # Measured base motion: heading of a frame that does not turn with the base.
+        self.heading += yaw_rate * dt
+        self.base_lead -= yaw_rate * dt
+        self.base_lead = float(np.clip(self.base_lead, -self.max_base_lead, self.max_base_lead))
+        lead = self.q_c - q_measured
+        self.q_c = q_measured + np.clip(lead, -self.resync_threshold, self.resync_threshold)
+
+        c, s = np.cos(self.heading), np.sin(self.heading)
+        to_ground = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        self.track.add(t, to_ground @ target_base)
+        pos, vel = self.track.estimate()
+        # Predict where the target and the base heading will be when the command acts.
+        ahead = self.heading + yaw_rate * self.prediction_time
+        ca, sa = np.cos(ahead), np.sin(ahead)
+        to_base = np.array([[ca, sa, 0.0], [-sa, ca, 0.0], [0.0, 0.0, 1.0]])
+        r = to_base @ (pos + vel * self.prediction_time)
+        r_dot = to_base @ vel
+        if self.lengths is None:
+            self.lengths = self._lengths_towards(self.q_c, r)
+
+        tips, J = self.model.vm_tips_and_jacobian(self.q_c, self.lengths,
+                                                  include_base=self.include_base)
+        error = np.concatenate([r - tips[0], r - tips[1]])
+        task_rate = np.tile(r_dot, 2) + self.gain * error
+        q_vm = self._vm_vector()
+        null_rate = self._null_rates(q_vm, float(t) - self.t0)
+        period = dt if dt > 0.0 else 1.0 / 30.0
+        lo, hi = self._rate_bounds(period)
+        q_dot, damping, sigma_min, saturated = resolve_rates(
+            J, self.weights, task_rate, null_rate, lo, hi, project=self.project_null_space,
+            sigma_threshold=self.singular_threshold * self._sigma_nominal,
+            max_damping=self.max_damping * self._sigma_nominal)
+        if dt > 0.0:
+            self.q_c = np.clip(self.q_c + q_dot[self._head_idx] * dt, self.model.lower,
+                               self.model.upper)
+            self.lengths = np.clip(self.lengths + q_dot[self._len_idx] * dt, self.min_length,
+                                   self.max_length)
+            if self.include_base:
+                self.base_lead = float(np.clip(self.base_lead + q_dot[0] * dt,
+                                               -self.max_base_lead, self.max_base_lead))
+        return VmStep(head=self.q_c.copy(), base_yaw=self.base_lead if self.include_base else 0.0,
+                      q_dot=q_dot, tips=tips, error=error, lengths=self.lengths.copy(),
+                      damping=damping / self._sigma_nominal,
+                      sigma_ratio=sigma_min / self._sigma_nominal, saturated=saturated)
+
+    def _vm_vector(self):
+        q = np.zeros(self.weights.size)
+        q[self._head_idx] = self.q_c
+        q[self._len_idx] = self.lengths
+        return q
+
+
+# -- the strategy --------------------------------------------------------------------------
+
+_P = 'virtual_mechanism.'
+
+
+class VirtualMechanismStrategy(GazeStrategy):
+    """Strategy ``virtual_mechanism``: :class:`VirtualMechanismController` behind the interface.
+
+    With ``virtual_mechanism.joint_offsets`` non-zero the controller uses a deliberately wrong
+    model (``HeadModel(joint_offsets=...)``), as in paper 001 section 3.1.2. Only in-situ
+    tracking: the base may rotate but never drives (``base_forward`` is always 0).
+    """
+
+    PARAMETERS = (
+        ParameterSpec(_P + 'include_base', True,
+                      'Whether the base yaw is a (costly) joint of the branching tree; false '
+                      'keeps the base still and leaves the gaze to neck and eyes'),
+        ParameterSpec(_P + 'weights', list(DEFAULT_WEIGHTS),
+                      'Diagonal of W: [base_yaw, neck_pan, neck_tilt, left_eye_pan, '
+                      'left_eye_tilt, left_length, right_eye_pan, right_eye_tilt, '
+                      'right_length]; larger moves less (base >> neck > eyes; lengths almost '
+                      'free). The base entry is ignored when include_base is false',
+                      min_value=1e-9, max_value=1e9),
+        ParameterSpec(_P + 'gain', 5.0, 'K_p of the task error e = r - x_vm; too high '
+                      'oscillates with the perception latency', unit='1/s',
+                      min_value=0.0, max_value=30.0),
+        ParameterSpec(_P + 'null_space', 'posture', 'Secondary task in the null space',
+                      choices=NULL_SPACE_TASKS),
+        ParameterSpec(_P + 'null_gain', 1.0, 'K_n of the null-space task', unit='1/s',
+                      min_value=0.0, max_value=30.0),
+        ParameterSpec(_P + 'posture', [0.0] * 6, 'q_0 of the posture task, HEAD_JOINTS order',
+                      unit='rad', min_value=-1.6, max_value=1.6),
+        ParameterSpec(_P + 'limit_margin', 0.2, 'joint_limits task: width of the zone at each '
+                      'end of a range, as a fraction of the range', min_value=0.01,
+                      max_value=0.5),
+        ParameterSpec(_P + 'nod_amplitude', 0.1, 'nod task: amplitude A of the neck tilt '
+                      'A sin(2 pi f t)', unit='rad', min_value=0.0, max_value=0.5),
+        ParameterSpec(_P + 'nod_frequency', 0.25, 'nod task: frequency f', unit='Hz',
+                      min_value=0.0, max_value=2.0),
+        ParameterSpec(_P + 'project_null_space', True,
+                      'Project the null-space rates with N; false adds them as they are, so '
+                      'they disturb the fixation (comparison case of paper 001 section 3.3)'),
+        ParameterSpec(_P + 'singular_threshold', 0.05,
+                      'Damping starts when the smallest singular value of J W^-1/2 falls '
+                      'below this fraction of its nominal value (home pose, target 1.5 m ahead)',
+                      min_value=0.0, max_value=1.0),
+        ParameterSpec(_P + 'max_damping', 0.05, 'Damping lambda at a singularity, as a '
+                      'fraction of the nominal smallest singular value', min_value=0.0,
+                      max_value=10.0),
+        ParameterSpec(_P + 'min_length', 0.1, 'Shortest virtual link (closer targets are '
+                      'reached only up to this distance)', unit='m', min_value=0.01,
+                      max_value=5.0),
+        ParameterSpec(_P + 'max_length', 20.0, 'Longest virtual link', unit='m',
+                      min_value=0.5, max_value=1000.0),
+        ParameterSpec(_P + 'velocity_scale', 0.95, "Fraction of each joint's max speed the "
+                      'controller may command', min_value=0.05, max_value=1.0),
+        ParameterSpec(_P + 'max_base_rate', 1.0, 'Base yaw rate bound', unit='rad/s',
+                      min_value=0.0, max_value=5.0),
+        ParameterSpec(_P + 'max_base_lead', 0.5, 'Largest base goal ahead of the measured '
+                      'heading (anti-windup while the base accelerates)', unit='rad',
+                      min_value=0.0, max_value=3.2),
+        ParameterSpec(_P + 'velocity_window', 0.4, 'Window of the least-squares line fit that '
+                      'estimates the target velocity', unit='s', min_value=0.05,
+                      max_value=5.0),
+        ParameterSpec(_P + 'jump_distance', 0.15, "A target point this far from the track's "
+                      'prediction restarts the track', unit='m', min_value=0.01,
+                      max_value=10.0),
+        ParameterSpec(_P + 'prediction_time', 0.0, 'Predict the target this far beyond its '
+                      'stamp (latency of perception and steppers)', unit='s', min_value=0.0,
+                      max_value=0.5),
+        ParameterSpec(_P + 'resync_threshold', 0.15, 'Largest lead of the internal command '
+                      'over the measured joints', unit='rad', min_value=0.005,
+                      max_value=1.0),
+        ParameterSpec(_P + 'joint_offsets', [0.0] * 6, 'Deliberate model error: angles added '
+                      "to the six head joints (HEAD_JOINTS order) in the controller's "
+                      'kinematics (paper 001 section 3.1.2)', unit='rad', min_value=-0.5,
+                      max_value=0.5),
+    )
+
+    def __init__(self, model, params):
+        super().__init__(model, params)
+        p = {spec.name[len(_P):]: self.params.get(spec.name, spec.default)
+             for spec in self.PARAMETERS}
+        offsets = np.asarray(p['joint_offsets'], dtype=float)
+        if offsets.shape != (6,):
+            raise ValueError(f'{_P}joint_offsets must have 6 values, got {list(offsets)}')
+        if np.any(offsets != 0.0):
+            model = type(model)(model.description, joint_offsets=offsets + model.joint_offsets)
+        weights = np.asarray(p['weights'], dtype=float)
+        if weights.shape != (9,):
+            raise ValueError(f'{_P}weights must have 9 values '
+                             f'{list(vm_joint_names(True))}, got {list(weights)}')
+        include_base = bool(p['include_base'])
+        if not include_base:
+            weights = weights[1:]
+        try:
+            self.controller = VirtualMechanismController(
+                model, include_base=include_base, weights=weights, gain=p['gain'],
+                null_space=p['null_space'], null_gain=p['null_gain'], posture=p['posture'],
+                limit_margin=p['limit_margin'], nod_amplitude=p['nod_amplitude'],
+                nod_frequency=p['nod_frequency'], project_null_space=p['project_null_space'],
+                singular_threshold=p['singular_threshold'], max_damping=p['max_damping'],
+                min_length=p['min_length'], max_length=p['max_length'],
+                velocity_scale=p['velocity_scale'], max_base_rate=p['max_base_rate'],
+                max_base_lead=p['max_base_lead'], velocity_window=p['velocity_window'],
+                jump_distance=p['jump_distance'], prediction_time=p['prediction_time'],
+                resync_threshold=p['resync_threshold'])
+        except ValueError as exc:
+            raise ValueError(f'{_P}*: {exc}') from None
+        self.control_model = model
+        self._names = vm_joint_names(include_base)
+
+    def reset(self, q_measured):
+        """Continue from the measured head joints (6,) (rad) without a jump."""
+        self.controller.reset(q_measured)
+
+    def solve(self, target_base, q_measured, base_state, dt, t):
+        """One control cycle (see :meth:`GazeStrategy.solve`)."""
+        target_base = np.asarray(target_base, dtype=float)
+        q_measured = np.asarray(q_measured, dtype=float)
+        if target_base.shape != (3,) or not np.all(np.isfinite(target_base)):
+            raise ValueError(f'target_base must be 3 finite numbers (m), got {target_base}')
+        if q_measured.shape != (6,) or not np.all(np.isfinite(q_measured)):
+            raise ValueError(f'q_measured must be 6 finite numbers (rad), got {q_measured}')
+        before = self.controller.q_c.copy()
+        step = self.controller.step(target_base, q_measured, base_state.yaw_rate, dt, t)
+        moved = np.abs(step.head - before)
+        step_size = self.control_model.step
+        if self.controller.include_base and abs(step.base_yaw) > step_size[0]:
+            level = 'base'
+        elif np.any(moved[:2] > 0.25 * step_size[:2]):
+            level = 'head'
+        else:
+            level = 'eyes'
+        saturated = [n for n, s in zip(self._names, step.saturated) if s]
+        diagnostics = {
+            'vm_damping': float(step.damping),
+            'vm_sigma_ratio': float(step.sigma_ratio),
+            'vm_task_error_m': float(np.linalg.norm(step.error)),
+            'vm_length_left_m': float(step.lengths[0]),
+            'vm_length_right_m': float(step.lengths[1]),
+            'vm_base_rate': float(step.q_dot[0]) if self.controller.include_base else 0.0,
+            'vm_null_space': self.controller.null_space
+            + ('' if self.controller.project_null_space else ' (unprojected)'),
+            'vm_saturated': ','.join(saturated),
+        }
+        return GazeCommand(head=step.head, base_yaw=float(step.base_yaw), base_forward=0.0,
+                           level=level, diagnostics=diagnostics)
+
+
+register_strategy('virtual_mechanism', VirtualMechanismStrategy)
