@@ -1,0 +1,133 @@
+"""JointBuffer: joint angles at a stamp, interpolated, with explicit too-old / too-new reasons."""
+
+import numpy as np
+import pytest
+
+from head_kinematics.description import HEAD_JOINTS
+from head_kinematics.joint_buffer import EMPTY, JointBuffer, TOO_NEW, TOO_OLD
+
+NAMES = ('a', 'b')
+
+
+def test_interpolates_a_constant_velocity_sweep_exactly_between_samples():
+    # Eyes sweeping at 150 deg/s sampled at 100 Hz: any instant in between is a linear blend.
+    rate = np.radians(150.0)
+    buf = JointBuffer(NAMES, duration=1.0)
+    for k in range(50):
+        t = 10.0 + 0.01 * k
+        buf.add(t, [rate * (t - 10.0), -0.3])
+    for t in np.linspace(10.0, 10.49, 37):
+        got = buf.lookup(t)
+        assert got.ok and got.reason is None
+        np.testing.assert_allclose(got.positions, [rate * (t - 10.0), -0.3], atol=1e-12)
+    mid = buf.lookup(10.105)
+    assert mid.gap == pytest.approx(0.01)
+
+
+def test_exact_stamp_returns_the_sample():
+    buf = JointBuffer(NAMES)
+    buf.add(1.0, [0.1, 0.2])
+    buf.add(2.0, [0.3, 0.4])
+    np.testing.assert_array_equal(buf.lookup(2.0).positions, [0.3, 0.4])
+    np.testing.assert_array_equal(buf.lookup(1.0).positions, [0.1, 0.2])
+
+
+def test_reasons_empty_too_old_too_new_name_the_numbers():
+    buf = JointBuffer(NAMES, max_extrapolation=0.02)
+    assert buf.lookup(1.0).reason == EMPTY
+    buf.add(5.0, [0.0, 0.0])
+    buf.add(5.1, [0.1, 0.0])
+    old = buf.lookup(4.5)
+    assert not old.ok and old.reason == TOO_OLD
+    assert '0.500 s older' in old.message
+    new = buf.lookup(5.2)
+    assert not new.ok and new.reason == TOO_NEW
+    assert '0.100 s newer' in new.message and '0.020 s allowed' in new.message
+
+
+def test_short_extrapolation_uses_the_newest_velocity_or_holds():
+    buf = JointBuffer(NAMES, max_extrapolation=0.05)
+    buf.add(1.0, {'a': (0.5, 2.0), 'b': (0.1, float('nan'))})
+    got = buf.lookup(1.03)
+    np.testing.assert_allclose(got.positions, [0.5 + 2.0 * 0.03, 0.1])
+    assert buf.lookup(1.06).reason == TOO_NEW
+
+
+def test_no_extrapolation_when_disabled():
+    buf = JointBuffer(NAMES, max_extrapolation=0.0)
+    buf.add(1.0, [0.0, 0.0])
+    assert buf.lookup(1.0 + 1e-6).reason == TOO_NEW
+
+
+def test_out_of_order_samples_are_sorted_and_duplicates_replaced():
+    buf = JointBuffer(NAMES)
+    buf.add(1.2, [1.2, 0.0])
+    buf.add(1.0, [1.0, 0.0])
+    buf.add(1.1, [9.0, 0.0])
+    buf.add(1.1, [1.1, 0.0])
+    assert len(buf) == 3
+    np.testing.assert_allclose(buf.lookup(1.05).positions, [1.05, 0.0])
+    np.testing.assert_allclose(buf.lookup(1.15).positions, [1.15, 0.0])
+
+
+def test_history_is_trimmed_to_duration_but_still_brackets_its_start():
+    buf = JointBuffer(NAMES, duration=0.5)
+    for k in range(200):
+        buf.add(0.01 * k, [0.01 * k, 0.0])
+    newest = buf.newest
+    assert buf.oldest <= newest - 0.5 < buf.oldest + 0.01 + 1e-9
+    np.testing.assert_allclose(buf.lookup(newest - 0.5).positions[0], newest - 0.5)
+    assert buf.lookup(newest - 0.52).reason == TOO_OLD
+
+
+def test_sample_cap_bounds_memory():
+    buf = JointBuffer(NAMES, duration=100.0, max_samples=10)
+    for k in range(100):
+        buf.add(float(k), [0.0, 0.0])
+    assert len(buf) == 10 and buf.oldest == 90.0
+
+
+def test_time_jumping_back_clears_the_history():
+    # A simulator reset restarts the clock: the old future must not answer new lookups.
+    buf = JointBuffer(NAMES, duration=1.0)
+    buf.add(100.0, [1.0, 1.0])
+    buf.add(100.5, [1.0, 1.0])
+    buf.add(0.5, [0.0, 0.0])
+    assert len(buf) == 1 and buf.newest == 0.5
+    np.testing.assert_array_equal(buf.lookup(0.5).positions, [0.0, 0.0])
+
+
+def test_mapping_input_picks_the_buffer_joints_in_order():
+    buf = JointBuffer(HEAD_JOINTS)
+    state = {name: (0.1 * i, 0.0) for i, name in enumerate(HEAD_JOINTS)}
+    state['left_wheel'] = (5.0, 1.0)
+    buf.add(1.0, state)
+    np.testing.assert_allclose(buf.lookup(1.0).positions, 0.1 * np.arange(6))
+    assert buf.latest()[0] == 1.0
+
+
+@pytest.mark.parametrize('positions, match', [
+    ({'a': 0.0}, 'missing joints'),
+    ([0.0], 'expected 2 positions'),
+    ([0.0, float('nan')], 'non-finite position'),
+])
+def test_bad_samples_are_refused_and_leave_the_buffer_unchanged(positions, match):
+    buf = JointBuffer(NAMES)
+    buf.add(1.0, [0.0, 0.0])
+    with pytest.raises(ValueError, match=match):
+        buf.add(2.0, positions)
+    assert len(buf) == 1
+    with pytest.raises(ValueError, match='stamp must be finite'):
+        buf.add(float('inf'), [0.0, 0.0])
+
+
+@pytest.mark.parametrize('kwargs, match', [
+    ({'names': ()}, 'names must not be empty'),
+    ({'names': ('a', 'a')}, 'duplicated'),
+    ({'names': NAMES, 'duration': 0.0}, 'duration'),
+    ({'names': NAMES, 'max_extrapolation': -1.0}, 'max_extrapolation'),
+    ({'names': NAMES, 'max_samples': 1}, 'max_samples'),
+])
+def test_bad_construction_is_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        JointBuffer(**kwargs)
