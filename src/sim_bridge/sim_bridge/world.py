@@ -10,6 +10,7 @@ Quaternions are in ROS / Bullet order (x, y, z, w).
 
 import math
 from pathlib import Path
+import re
 import tempfile
 
 import numpy as np
@@ -30,6 +31,7 @@ __all__ = [
     'TARGET_RGBA',
     'TARGET_TYPES',
     'SimWorld',
+    'sim_urdf',
 ]
 
 #: Radius (m) of the default target, a saturated red sphere (robot.md).
@@ -48,6 +50,26 @@ _FAR = 30.0
 # Floor checker square size (m) and how far (m) the cameras see the floor.
 _FLOOR_SQUARE = 0.5
 _FLOOR_EXTENT = 25.0
+
+
+def sim_urdf(description):
+    """The robot's URDF as the simulator loads it: the description's, with rounded tyres.
+
+    A flat cylinder touches the floor at one rim edge or the other (Bullet keeps one contact
+    point per step), which moves the effective wheel separation by up to a wheel width and
+    makes turns in place several percent off. A sphere of the wheel's radius touches it at the
+    wheel's mid-plane, as a crowned tyre does; the visual stays the cylinder.
+    """
+    text = urdf_from_description(description)
+    radius = description.base.wheel_radius
+    for side in ('left', 'right'):
+        pattern = (rf'(<link name="{side}_wheel_link">.*?)<collision>.*?</collision>')
+        text, count = re.subn(
+            pattern, rf'\1<collision><geometry><sphere radius="{radius!r}"/></geometry>'
+            '</collision>', text, count=1, flags=re.S)
+        if count != 1:
+            raise RuntimeError(f'{side}_wheel_link has no collision element in the URDF')
+    return text
 
 
 def _write_png(path, rgb):
@@ -94,7 +116,7 @@ class SimWorld:
                                     numSubSteps=0, deterministicOverlappingPairs=1)
         tmp = Path(self._tmp.name)
         urdf = tmp / 'robot.urdf'
-        urdf.write_text(urdf_from_description(d), encoding='utf-8')
+        urdf.write_text(sim_urdf(d), encoding='utf-8')
         self._floor = self._make_floor()
         self._robot = c.loadURDF(str(urdf), basePosition=(0.0, 0.0, 0.0),
                                  flags=pybullet.URDF_USE_INERTIA_FROM_FILE)
