@@ -1,0 +1,226 @@
+"""ROS node: ``base_driver/goal`` and ``cmd_vel`` to ``wheel_controller/joint_trajectory``;
+``joint_states`` to ``odom``. The logic is :class:`base_driver.driver.BaseDriverCore`."""
+
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from head_kinematics.description import ALL_JOINTS, load_description, WHEEL_JOINTS
+from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter,
+                                       ParameterValueError, parse_joint_state, run_node,
+                                       SENSOR_PUB_QOS, SENSOR_SUB_QOS, stamp_to_sec)
+from nav_msgs.msg import Odometry as OdometryMsg
+from rclpy.duration import Duration
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from .diff_drive import check_limits, DiffDrive, limits_from_base, MotionLimits
+from .driver import BaseDriverCore, DriverSettings, parse_goal
+from .odometry import quaternion_from_yaw
+
+
+class BaseDriverNode(Node):
+    """Differential-drive base driver (see the package's driver module for the semantics)."""
+
+    def __init__(self):
+        super().__init__('base_driver')
+        base = load_description().base
+        bounds = limits_from_base(base)
+
+        def param(name, default, description, **kwargs):
+            return declare_parameter(self, name, default, description, **kwargs)
+
+        def limit(name, key, default, description):
+            bound, unit = bounds[key]
+            return param(name, default, description + ' (upper bound from the wheels)',
+                         unit=unit, min_value=1e-6, max_value=bound)
+
+        self.base_frame = param('base_frame', 'base_link',
+                                'Frame of the base; goals must be stamped in it')
+        self.odom_frame = param('odom_frame', 'odom', 'Frame odometry is published in')
+        stamped = param('use_stamped_cmd_vel', False,
+                        'cmd_vel is geometry_msgs/TwistStamped instead of Twist')
+        rate = param('command_rate', 50.0, 'Rate of the wheel set-point stream', unit='Hz',
+                     min_value=1.0, max_value=500.0)
+        limits = MotionLimits(
+            linear_velocity=limit('max_linear_velocity', 'linear_velocity',
+                                  bounds['linear_velocity'][0],
+                                  'Speed limit of goals and cmd_vel'),
+            linear_acceleration=limit('linear_acceleration', 'linear_acceleration', 1.0,
+                                      'Acceleration and braking of goals and cmd_vel'),
+            yaw_rate=limit('max_yaw_rate', 'yaw_rate', 1.5,
+                           'Turn rate limit of goals and cmd_vel'),
+            yaw_acceleration=limit('yaw_acceleration', 'yaw_acceleration', 2.5,
+                                   'Turn acceleration of goals and cmd_vel'),
+            stop_deceleration=limit(
+                'stop_deceleration', 'stop_deceleration', bounds['stop_deceleration'][0],
+                'Braking of the faster wheel rim on a stop goal, a cmd_vel timeout or stale '
+                'joint_states'))
+        try:
+            check_limits(limits, base)
+        except ValueError as exc:
+            raise ParameterValueError(f'motion limits: {exc}') from None
+        settings = DriverSettings(
+            base_frame=self.base_frame,
+            cmd_vel_timeout=param('cmd_vel_timeout', 0.5,
+                                  'Silence on cmd_vel after which the base stops', unit='s',
+                                  min_value=0.01, max_value=10.0),
+            joint_state_timeout=param(
+                'joint_state_timeout', 0.5,
+                'Age of the newest joint_states after which the base stops (watchdog)',
+                unit='s', min_value=0.01, max_value=10.0),
+            max_goal_distance=param('max_goal_distance', 5.0,
+                                    'Longest forward distance a goal may ask for', unit='m',
+                                    min_value=0.0, max_value=100.0),
+            goal_max_age=param('goal_max_age', 1.0,
+                               'Oldest goal stamp accepted (the odometry history covers it)',
+                               unit='s', min_value=0.01, max_value=10.0),
+            max_future_stamp=param('max_future_stamp', 0.1,
+                                   'How far in the future a stamp may lie', unit='s',
+                                   min_value=0.0, max_value=10.0),
+            goal_yaw_deadband=param('goal_yaw_deadband', 0.002,
+                                    'Goal heading change ignored (no replan, no chatter)',
+                                    unit='rad', min_value=0.0, max_value=0.2),
+            goal_distance_deadband=param('goal_distance_deadband', 0.002,
+                                         'Goal position change ignored', unit='m',
+                                         min_value=0.0, max_value=0.2),
+            goal_lateral_tolerance=param('goal_lateral_tolerance', 0.01,
+                                         'Largest |y| and |z| of a goal position', unit='m',
+                                         min_value=0.0, max_value=1.0),
+            goal_tilt_tolerance=param('goal_tilt_tolerance', 0.01,
+                                      'Largest tilt of a goal orientation off the z axis',
+                                      unit='rad', min_value=0.0, max_value=0.5),
+            quaternion_norm_tolerance=param('quaternion_norm_tolerance', 1e-3,
+                                            'Largest deviation of a goal quaternion norm from 1',
+                                            min_value=1e-9, max_value=0.5))
+        self.core = BaseDriverCore(
+            DiffDrive.from_base(base), limits, base.wheel_max_velocity, settings,
+            wheel_variance_per_metre=param(
+                'odom_wheel_variance', 1e-4,
+                'Variance of the distance a wheel rolls, per metre rolled (odometry covariance)',
+                unit='m^2/m', min_value=0.0, max_value=1.0),
+            wheel_velocity_stddev=param(
+                'odom_wheel_velocity_stddev', 0.05,
+                'Standard deviation of a measured wheel speed (twist covariance)',
+                unit='rad/s', min_value=0.0, max_value=10.0))
+        self._period = Duration(seconds=1.0 / rate).to_msg()
+
+        self.wheel_pub = self.create_publisher(
+            JointTrajectory, 'wheel_controller/joint_trajectory', COMMAND_QOS)
+        self.odom_pub = self.create_publisher(OdometryMsg, 'odom', SENSOR_PUB_QOS)
+        self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                 SENSOR_SUB_QOS)
+        self.create_subscription(PoseStamped, 'base_driver/goal', self._on_goal, COMMAND_QOS)
+        if stamped:
+            self.create_subscription(TwistStamped, 'cmd_vel', self._on_twist_stamped,
+                                     COMMAND_QOS)
+        else:
+            self.create_subscription(Twist, 'cmd_vel', self._on_twist, COMMAND_QOS)
+        self.create_timer(1.0 / rate, self._on_timer)
+        self.get_logger().info(
+            f'base_driver ready: {rate:g} Hz set-points, cmd_vel as '
+            f'{"TwistStamped" if stamped else "Twist"}, frames {self.odom_frame} -> '
+            f'{self.base_frame}')
+
+    def _now(self):
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    def _on_joint_state(self, msg):
+        try:
+            joints = parse_joint_state(msg, known_names=ALL_JOINTS)
+        except ValueError as exc:
+            self.get_logger().warn(f'joint_states dropped: {exc}', throttle_duration_sec=2.0)
+            return
+        if not all(n in joints for n in WHEEL_JOINTS):
+            if any(n in joints for n in WHEEL_JOINTS):
+                self.get_logger().warn('joint_states dropped: only one wheel joint',
+                                       throttle_duration_sec=2.0)
+            return
+        (left, rate_left), (right, rate_right) = (joints[n] for n in WHEEL_JOINTS)
+        reason = self.core.on_joint_state(self._now(), stamp_to_sec(msg.header.stamp),
+                                          left, right, rate_left, rate_right)
+        if reason:
+            self.get_logger().warn(f'joint_states dropped: {reason}', throttle_duration_sec=2.0)
+            return
+        self._publish_odometry(msg.header.stamp)
+
+    def _on_goal(self, msg):
+        p, q = msg.pose.position, msg.pose.orientation
+        try:
+            yaw, distance = parse_goal(msg.header.frame_id, (p.x, p.y, p.z),
+                                       (q.x, q.y, q.z, q.w), self.core.settings)
+        except ValueError as exc:
+            self.get_logger().warn(f'goal dropped: {exc}', throttle_duration_sec=1.0)
+            return
+        accepted, text = self.core.on_goal(self._now(), stamp_to_sec(msg.header.stamp), yaw,
+                                           distance)
+        if not accepted:
+            self.get_logger().warn(f'goal dropped: {text}', throttle_duration_sec=1.0)
+        elif text != 'unchanged':
+            self.get_logger().debug(f'goal {text}: yaw {yaw:.4f} rad, distance {distance:.4f} m')
+
+    def _on_twist(self, msg):
+        self._cmd_vel(msg, None)
+
+    def _on_twist_stamped(self, msg):
+        if msg.header.frame_id not in ('', self.base_frame):
+            self.get_logger().warn(f'cmd_vel dropped: frame_id {msg.header.frame_id!r} is not '
+                                   f'{self.base_frame!r}', throttle_duration_sec=1.0)
+            return
+        self._cmd_vel(msg.twist, stamp_to_sec(msg.header.stamp))
+
+    def _cmd_vel(self, twist, stamp):
+        lin, ang = twist.linear, twist.angular
+        accepted, text = self.core.on_cmd_vel(self._now(), (lin.x, lin.y, lin.z),
+                                              (ang.x, ang.y, ang.z), stamp)
+        if not accepted:
+            self.get_logger().warn(f'cmd_vel dropped: {text}', throttle_duration_sec=1.0)
+        elif text:
+            self.get_logger().warn(f'cmd_vel {text}', throttle_duration_sec=2.0)
+
+    # -- outputs -----------------------------------------------------------------------------
+
+    def _on_timer(self):
+        out = self.core.tick(self._now())
+        if out is None:
+            self.get_logger().warn('no joint_states yet: not commanding the wheels',
+                                   throttle_duration_sec=5.0)
+            return
+        for level, text in out.events:
+            if level == 'warn':
+                self.get_logger().warn(text)
+            else:
+                self.get_logger().info(text)
+        msg = JointTrajectory()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.joint_names = list(WHEEL_JOINTS)
+        msg.points = [JointTrajectoryPoint(positions=list(out.setpoints),
+                                           velocities=list(out.rates),
+                                           time_from_start=self._period)]
+        self.wheel_pub.publish(msg)
+
+    def _publish_odometry(self, stamp):
+        odom = self.core.odometry
+        msg = OdometryMsg()
+        msg.header.stamp = stamp
+        msg.header.frame_id = self.odom_frame
+        msg.child_frame_id = self.base_frame
+        x, y, theta = odom.pose
+        msg.pose.pose.position.x = x
+        msg.pose.pose.position.y = y
+        q = msg.pose.pose.orientation
+        q.x, q.y, q.z, q.w = quaternion_from_yaw(theta)
+        msg.pose.covariance = odom.pose_covariance_6x6()
+        msg.twist.twist.linear.x = odom.linear
+        msg.twist.twist.angular.z = odom.angular
+        msg.twist.covariance = odom.twist_covariance_6x6()
+        self.odom_pub.publish(msg)
+
+
+def main(args=None):
+    """Entry point of ``ros2 run base_driver base_driver``."""
+    run_node(BaseDriverNode, args=args)
+
+
+if __name__ == '__main__':
+    main()

@@ -1,0 +1,352 @@
+"""The base driver's logic: goals and cmd_vel in, wheel set-points and odometry out. No rclpy.
+
+:class:`BaseDriverCore` holds everything the node does between its topics, with times as
+plain seconds of the node's clock, so it runs (and is tested) without ROS.
+
+Goal semantics (``base_driver/goal``, geometry_msgs/PoseStamped)
+---------------------------------------------------------------
+* The pose is the desired motion of the base relative to where ``base_link`` was at the
+  message's stamp: ``yaw`` = rotation about z taken from the quaternion, ``distance`` =
+  ``pose.position.x`` (m, negative drives backward). Rotate first, then drive.
+* ``header.frame_id`` must be the ``base_frame`` parameter (``base_link``); an empty frame is
+  rejected like any other (a goal in an unstated frame cannot be trusted).
+* It is resolved against the odometry *at the stamp* (interpolated in a short history) into an
+  absolute target in ``odom``: heading theta_s + yaw (unwrapped, so the sign of ``yaw`` says
+  which way to turn, also beyond +-pi) and position p_s + distance * (cos, sin)(heading). A
+  controller that resends an updated goal every cycle therefore names the same target each
+  time: nothing is counted twice.
+* A target within ``goal_yaw_deadband`` and ``goal_distance_deadband`` of the running target
+  (or, when idle, of where the base holds) is ignored, so resent goals and measurement noise
+  neither replan nor make the base chatter. A larger change replaces the running goal; the
+  profile continues from the current velocity (no jump, no stop in between unless the heading
+  must change while driving: then the base brakes, turns and drives on).
+* Yaw and distance both zero (within :data:`ZERO_GOAL`) means stop: brake at
+  ``stop_deceleration`` along the current path and hold where the base comes to rest.
+* Rejected with a reason, changing nothing: non-finite values, ``|distance|`` above
+  ``max_goal_distance``, a lateral or vertical offset (``|y|`` or ``|z|``) above
+  ``goal_lateral_tolerance`` (a differential drive cannot move sideways), a quaternion whose
+  norm differs from 1 by more than ``quaternion_norm_tolerance`` or which tilts the z axis by
+  more than ``goal_tilt_tolerance``, a zero stamp, a stamp more than ``goal_max_age`` in the past
+  or ``max_future_stamp`` in the future, a stamp before the odometry history, and any goal while
+  there is no fresh ``joint_states``.
+
+cmd_vel: the newest source wins. A valid cmd_vel cancels a goal and the base ramps to the
+commanded twist within the acceleration limits; a goal cancels velocity mode. After
+``cmd_vel_timeout`` without a command the base stops at ``stop_deceleration``.
+
+Watchdog: when the newest ``joint_states`` stamp is older than ``joint_state_timeout`` the
+set-points brake to rest and hold, goals and cmd_vel are refused until readings are fresh.
+"""
+
+from dataclasses import dataclass, field
+import math
+
+from .odometry import arc_step, Odometry, yaw_from_quaternion
+from .profile import clamp_twist, rotate_then_drive_step, Step, stop_step, velocity_step
+
+__all__ = [
+    'ZERO_GOAL',
+    'IDLE',
+    'GOAL',
+    'VELOCITY',
+    'STOP',
+    'DriverSettings',
+    'TickOutput',
+    'parse_goal',
+    'BaseDriverCore',
+]
+
+#: |yaw| (rad) and |distance| (m) at or below which a goal means "stop here".
+ZERO_GOAL = 1e-6
+#: Modes of the commanded motion.
+IDLE, GOAL, VELOCITY, STOP = 'idle', 'goal', 'velocity', 'stop'
+# The node clock jumping back by more than this (s) means the clock restarted (a simulator
+# reset): odometry and set-points start over from the next joint_states.
+_CLOCK_RESTART = 1.0
+
+
+@dataclass(frozen=True)
+class DriverSettings:
+    """Everything but the geometry and the speed limits; times in s, distances in m."""
+
+    base_frame: str = 'base_link'
+    cmd_vel_timeout: float = 0.5
+    joint_state_timeout: float = 0.5
+    max_goal_distance: float = 5.0
+    goal_max_age: float = 1.0
+    max_future_stamp: float = 0.1
+    goal_yaw_deadband: float = 0.002
+    goal_distance_deadband: float = 0.002
+    goal_lateral_tolerance: float = 0.01
+    goal_tilt_tolerance: float = 0.01
+    quaternion_norm_tolerance: float = 1e-3
+    #: Longest gap (s) between control ticks integrated at once (a stalled process must not
+    #: make the set-points leap).
+    max_tick: float = 0.1
+
+
+@dataclass
+class TickOutput:
+    """What one control tick commands: absolute wheel set-points (rad), wheel rates (rad/s),
+    and ``events``: ``(level, text)`` pairs worth logging (level 'info' or 'warn')."""
+
+    setpoints: tuple
+    rates: tuple
+    events: list = field(default_factory=list)
+
+
+def parse_goal(frame_id, position, orientation, settings):
+    """``(yaw, distance)`` (rad, m) of a base goal; ``ValueError`` says why it is refused.
+
+    ``position`` is (x, y, z) m, ``orientation`` the quaternion (x, y, z, w); see the module
+    docstring for the rules.
+    """
+    values = [float(v) for v in position] + [float(v) for v in orientation]
+    if not all(math.isfinite(v) for v in values):
+        raise ValueError('non-finite value in the goal pose')
+    if frame_id != settings.base_frame:
+        raise ValueError(f'frame_id {frame_id!r} is not {settings.base_frame!r}')
+    x, y, z, qx, qy, qz, qw = values
+    norm = math.sqrt(qx * qx + qy * qy + qz * qz + qw * qw)
+    if abs(norm - 1.0) > settings.quaternion_norm_tolerance:
+        raise ValueError(f'quaternion norm {norm:.6g} is not 1')
+    qx, qy, qz, qw = qx / norm, qy / norm, qz / norm, qw / norm
+    # Angle between the goal's z axis and the floor normal: a base turns about z only.
+    tilt = math.acos(min(1.0, max(-1.0, 1.0 - 2.0 * (qx * qx + qy * qy))))
+    if tilt > settings.goal_tilt_tolerance:
+        raise ValueError(f'orientation tilts {tilt:.4g} rad off the z axis (limit '
+                         f'{settings.goal_tilt_tolerance:.4g} rad)')
+    if max(abs(y), abs(z)) > settings.goal_lateral_tolerance:
+        raise ValueError(f'offset y = {y:.4g} m, z = {z:.4g} m: the base moves only along x '
+                         f'(limit {settings.goal_lateral_tolerance:.4g} m)')
+    if abs(x) > settings.max_goal_distance:
+        raise ValueError(f'distance {x:.4g} m beyond max_goal_distance '
+                         f'{settings.max_goal_distance:.4g} m')
+    return yaw_from_quaternion(qx, qy, qz, qw), x
+
+
+class BaseDriverCore:
+    """Goals and cmd_vel to absolute wheel set-points; wheel readings to odometry.
+
+    Parameters
+    ----------
+    drive : DiffDrive
+    limits : MotionLimits
+        Checked against the wheels by the caller (:func:`diff_drive.check_limits`).
+    wheel_max_velocity : float
+        rad/s; cmd_vel is scaled down (same curvature) to stay within it.
+    settings : DriverSettings
+    wheel_variance_per_metre, wheel_velocity_stddev : float
+        The odometry's noise model (see :mod:`base_driver.odometry`).
+
+    All methods take ``now``: the node clock, s.
+    """
+
+    def __init__(self, drive, limits, wheel_max_velocity, settings=DriverSettings(),
+                 wheel_variance_per_metre=1e-4, wheel_velocity_stddev=0.05):
+        self.drive = drive
+        self.limits = limits
+        self.wheel_max_velocity = float(wheel_max_velocity)
+        self.settings = settings
+        self.odometry = Odometry(drive, wheel_variance_per_metre, wheel_velocity_stddev,
+                                 history_duration=settings.goal_max_age + 0.5)
+        self._latest_now = None
+        self._restart()
+
+    def _restart(self):
+        self.odometry.reset()
+        #: Absolute wheel set-points (rad), None until the first joint_states.
+        self.setpoints = None
+        self.linear = 0.0
+        self.angular = 0.0
+        #: Commanded pose (x, y, theta) in odom: where the set-points lead.
+        self.reference = None
+        self.mode = IDLE
+        #: Goal target (theta, x, y) in odom while mode is GOAL.
+        self.target = None
+        self.velocity_target = (0.0, 0.0)
+        self.last_cmd_time = None
+        self.stale = False
+        self._last_tick = None
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    def _clock(self, now):
+        if self._latest_now is not None and now < self._latest_now - _CLOCK_RESTART:
+            self._restart()
+            self._latest_now = now
+            return True
+        self._latest_now = now if self._latest_now is None else max(self._latest_now, now)
+        return False
+
+    def on_joint_state(self, now, stamp, left, right, rate_left=math.nan, rate_right=math.nan):
+        """Feed a wheel reading (angles rad, rates rad/s, measured at ``stamp`` s).
+
+        Returns None when used, else the reason it was dropped.
+        """
+        self._clock(now)
+        s = self.settings
+        if stamp <= 0.0:
+            return 'zero stamp'
+        if stamp > now + s.max_future_stamp:
+            return f'stamp {stamp - now:.3f} s in the future'
+        if stamp < now - s.joint_state_timeout:
+            return f'stamp {now - stamp:.3f} s old (joint_state_timeout {s.joint_state_timeout} s)'
+        if not all(math.isfinite(v) for v in (left, right)):
+            return 'non-finite wheel position'
+        try:
+            self.odometry.update(stamp, left, right, rate_left, rate_right)
+        except ValueError as exc:
+            return str(exc)
+        if self.setpoints is None:
+            # Hold the wheels where they are: the first command must not move the base.
+            self.setpoints = self.odometry.wheels
+            self.reference = self.odometry.pose
+        return None
+
+    def _refusal(self, now):
+        if self.setpoints is None:
+            return 'no joint_states yet'
+        if self._is_stale(now):
+            return 'joint_states stale'
+        return None
+
+    def _is_stale(self, now):
+        age = now - self.odometry.stamp
+        return age > self.settings.joint_state_timeout or age < -self.settings.max_future_stamp
+
+    def on_goal(self, now, stamp, yaw, distance):
+        """A parsed goal (see :func:`parse_goal`) stamped ``stamp`` (s).
+
+        Returns ``(accepted, text)``: the reason when refused, else 'stop', 'unchanged' (within
+        the deadband of the running target) or 'new'.
+        """
+        self._clock(now)
+        s = self.settings
+        refusal = self._refusal(now)
+        if refusal:
+            return False, refusal
+        if stamp <= 0.0:
+            return False, 'zero stamp'
+        if stamp > now + s.max_future_stamp:
+            return False, f'stamp {stamp - now:.3f} s in the future'
+        if stamp < now - s.goal_max_age:
+            return False, f'stamp {now - stamp:.3f} s old (goal_max_age {s.goal_max_age} s)'
+        at_stamp = self.odometry.pose_at(stamp)
+        if at_stamp is None:
+            return False, 'stamp before the odometry history'
+        if abs(yaw) <= ZERO_GOAL and abs(distance) <= ZERO_GOAL:
+            self._cancel(STOP)
+            return True, 'stop'
+        x, y, theta = at_stamp
+        heading = theta + yaw
+        target = (heading, x + distance * math.cos(heading), y + distance * math.sin(heading))
+        if self.mode == GOAL:
+            current = self.target
+        elif self.mode == IDLE:
+            current = (self.reference[2], self.reference[0], self.reference[1])
+        else:
+            current = None
+        if current is not None and self._within_deadband(target, current):
+            return True, 'unchanged'
+        self._cancel(GOAL)
+        self.target = target
+        return True, 'new'
+
+    def _within_deadband(self, a, b):
+        return (abs(a[0] - b[0]) <= self.settings.goal_yaw_deadband and
+                math.hypot(a[1] - b[1], a[2] - b[2]) <= self.settings.goal_distance_deadband)
+
+    def _cancel(self, mode):
+        self.mode = mode
+        self.target = None
+        self.velocity_target = (0.0, 0.0)
+
+    def on_cmd_vel(self, now, linear, angular, stamp=None):
+        """A velocity command: ``linear`` (vx, vy, vz) m/s and ``angular`` (wx, wy, wz) rad/s
+        in ``base_link``; ``stamp`` (s) for TwistStamped (0: taken as now), None for Twist.
+
+        Only vx and wz act (a differential drive); the rest is ignored. Returns
+        ``(accepted, text)``: the reason when refused, else '' or a note that it was clamped.
+        """
+        self._clock(now)
+        s = self.settings
+        values = [float(v) for v in linear] + [float(v) for v in angular]
+        if not all(math.isfinite(v) for v in values):
+            return False, 'non-finite value'
+        refusal = self._refusal(now)
+        if refusal:
+            return False, refusal
+        if stamp is None or stamp == 0.0:
+            stamp = now
+        if stamp > now + s.max_future_stamp:
+            return False, f'stamp {stamp - now:.3f} s in the future'
+        if stamp < now - s.cmd_vel_timeout:
+            return False, f'stamp {now - stamp:.3f} s old (cmd_vel_timeout {s.cmd_vel_timeout} s)'
+        vx, wz = values[0], values[5]
+        lin, ang, clamped = clamp_twist(vx, wz, self.limits, self.drive, self.wheel_max_velocity)
+        self._cancel(VELOCITY)
+        self.velocity_target = (lin, ang)
+        self.last_cmd_time = stamp
+        note = (f'clamped ({vx:.4g} m/s, {wz:.4g} rad/s) to ({lin:.4g} m/s, {ang:.4g} rad/s)'
+                if clamped else '')
+        return True, note
+
+    # -- control tick ------------------------------------------------------------------------
+
+    def tick(self, now):
+        """Advance the commanded motion to ``now`` (s); None until the first joint_states."""
+        if self._clock(now) or self.setpoints is None:
+            return None
+        events = []
+        dt = 0.0 if self._last_tick is None else now - self._last_tick
+        dt = min(max(dt, 0.0), self.settings.max_tick)
+        self._last_tick = now
+        stale = self._is_stale(now)
+        if stale and not self.stale:
+            events.append(('warn', f'joint_states stale ({now - self.odometry.stamp:.3f} s): '
+                                   'stopping the base'))
+            if self.mode != IDLE:
+                self._cancel(STOP)
+        elif self.stale and not stale:
+            events.append(('info', 'joint_states fresh again'))
+        self.stale = stale
+        if self.mode == VELOCITY and now - self.last_cmd_time > self.settings.cmd_vel_timeout:
+            events.append(('info', f'no cmd_vel for {self.settings.cmd_vel_timeout} s: stopping'))
+            self._cancel(STOP)
+        step = self._step(dt)
+        self._apply(step)
+        if step.done and self.mode in (GOAL, STOP):
+            self._cancel(IDLE)
+        if self.mode == IDLE and not stale:
+            self._align_reference()
+        return TickOutput(self.setpoints, self.drive.wheel_rates(self.linear, self.angular),
+                          events)
+
+    def _step(self, dt):
+        if self.mode == GOAL:
+            heading, gx, gy = self.target
+            x, y, theta = self.reference
+            along = (gx - x) * math.cos(heading) + (gy - y) * math.sin(heading)
+            return rotate_then_drive_step(heading - theta, along, self.linear, self.angular,
+                                          self.limits, dt)
+        if self.mode == VELOCITY:
+            return velocity_step(self.linear, self.angular, *self.velocity_target, self.limits,
+                                 dt)
+        if self.mode == STOP:
+            return stop_step(self.linear, self.angular, self.drive,
+                             self.limits.stop_deceleration, dt)
+        return Step(0.0, 0.0, 0.0, 0.0, done=True)
+
+    def _apply(self, step):
+        dl, dr = self.drive.wheel_increments(step.ds, step.dtheta)
+        self.setpoints = (self.setpoints[0] + dl, self.setpoints[1] + dr)
+        self.reference = arc_step(*self.reference, step.ds, step.dtheta)
+        self.linear, self.angular = step.linear, step.angular
+
+    def _align_reference(self):
+        # At rest the commanded pose is where the measured base ends up once the servos close
+        # their remaining error; re-deriving it keeps goal targets and odometry in one frame.
+        wl, wr = self.odometry.wheels
+        ds, dtheta = self.drive.body_increments(self.setpoints[0] - wl, self.setpoints[1] - wr)
+        self.reference = arc_step(*self.odometry.pose, ds, dtheta)

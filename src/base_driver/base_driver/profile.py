@@ -1,0 +1,230 @@
+"""Motion profiles of the base: rotate-then-drive toward a goal, cmd_vel ramps, stops. No rclpy.
+
+Every function here advances the commanded base motion by one control period and returns a
+:class:`Step`: the arc length ``ds`` (m) and heading change ``dtheta`` (rad) to add to the
+wheel set-points (through :meth:`DiffDrive.wheel_increments`) and the twist at the end of the
+period.
+
+The goal profile is replanned every period from the *current* commanded velocity: a
+time-optimal trapezoid (:func:`plan_trapezoid`) from (remaining distance, current speed) to rest
+at the target, sampled one period ahead. Replanning from a state that lies on the previous plan
+gives the same plan, so an unchanged goal runs exactly as planned, and a newer goal bends the
+motion without a velocity jump: the speed changes by at most ``acceleration * dt`` per period.
+"""
+
+from dataclasses import dataclass
+import math
+
+__all__ = [
+    'Step',
+    'Trapezoid',
+    'plan_trapezoid',
+    'ramp',
+    'rotate_then_drive_step',
+    'velocity_step',
+    'stop_step',
+    'clamp_twist',
+]
+
+#: Below this speed (m/s or rad/s) a channel counts as at rest.
+REST_SPEED = 1e-9
+#: Heading errors (rad) below this count as reached.
+HEADING_TOLERANCE = 1e-9
+# Distances (in the plan's unit) by which a braking curve may miss its target through
+# rounding: the plan then brakes at the nominal deceleration and ends on the target.
+_ROUNDING = 1e-9
+
+
+@dataclass(frozen=True)
+class Step:
+    """One control period of commanded motion.
+
+    ``ds`` arc length (m), ``dtheta`` heading change (rad), ``linear`` (m/s) and ``angular``
+    (rad/s) the twist at the end of the period, ``done`` when the motion has come to rest on
+    its target.
+    """
+
+    ds: float
+    dtheta: float
+    linear: float
+    angular: float
+    done: bool = False
+
+
+class Trapezoid:
+    """A 1-D motion of piecewise-constant acceleration from (0, v0) to rest at ``distance``.
+
+    Built by :func:`plan_trapezoid`; :meth:`sample` gives position and velocity at a time.
+    """
+
+    def __init__(self, distance, v0, segments):
+        self.distance = float(distance)
+        self.v0 = float(v0)
+        #: ``[(duration s, acceleration), ...]``.
+        self.segments = list(segments)
+        self.duration = float(sum(t for t, _ in self.segments))
+
+    def sample(self, t):
+        """``(position, velocity)`` at time ``t`` (s) after the start; the exact target and
+        zero speed from :attr:`duration` on."""
+        if t >= self.duration:
+            return self.distance, 0.0
+        x, v = 0.0, self.v0
+        for duration, a in self.segments:
+            if t <= duration:
+                return x + v * t + 0.5 * a * t * t, v + a * t
+            x += v * duration + 0.5 * a * duration * duration
+            v += a * duration
+            t -= duration
+        return self.distance, 0.0
+
+    def peak_speed(self):
+        """Largest speed magnitude along the plan (at segment ends), same unit as v0."""
+        v, peak = self.v0, abs(self.v0)
+        for duration, a in self.segments:
+            v += a * duration
+            peak = max(peak, abs(v))
+        return peak
+
+
+def _check_limit(name, value):
+    if not (math.isfinite(value) and value > 0.0):
+        raise ValueError(f'{name} must be a positive number, got {value!r}')
+
+
+def plan_trapezoid(distance, v0, max_velocity, max_acceleration):
+    """The time-optimal :class:`Trapezoid` from speed ``v0`` to rest at ``distance``.
+
+    Speeds stay within ``max_velocity`` (once ``v0`` is brought within it) and accelerations
+    within ``max_acceleration``. When ``v0`` is too high to stop in time (or points away), the
+    plan brakes to rest first and comes back. Units are any consistent pair (m, m/s, m/s^2 or
+    rad, rad/s, rad/s^2).
+    """
+    _check_limit('max_velocity', max_velocity)
+    _check_limit('max_acceleration', max_acceleration)
+    if not (math.isfinite(distance) and math.isfinite(v0)):
+        raise ValueError(f'distance and v0 must be finite, got {distance!r}, {v0!r}')
+    segments = []
+    _plan(float(distance), float(v0), float(max_velocity), float(max_acceleration), segments, 0)
+    return Trapezoid(distance, v0, segments)
+
+
+def _plan(d, v, vmax, a, segments, depth):
+    # Work in the direction of the target: d >= 0 afterwards, v may point either way.
+    sign = -1.0 if d < 0.0 else 1.0
+    d, v = sign * d, sign * v
+    if depth > 3:  # each branch below ends in a simpler case; this cannot recur further
+        raise RuntimeError('trapezoid planning did not converge')
+    if v < 0.0:
+        # Moving away: brake to rest (that adds to the way back), then plan from rest.
+        segments.append((-v / a, sign * a))
+        _plan(sign * (d + v * v / (2.0 * a)), 0.0, vmax, a, segments, depth + 1)
+        return
+    if v > vmax:
+        # Faster than allowed (a limit lowered in flight): brake to the limit first.
+        t = (v - vmax) / a
+        segments.append((t, -sign * a))
+        _plan(sign * (d - (v * v - vmax * vmax) / (2.0 * a)), sign * vmax, vmax, a, segments,
+              depth + 1)
+        return
+    braking = v * v / (2.0 * a)
+    if braking > d + _ROUNDING:
+        # Cannot stop in time: stop beyond the target, then come back from rest.
+        segments.append((v / a, -sign * a))
+        _plan(sign * (d - braking), 0.0, vmax, a, segments, depth + 1)
+        return
+    if braking >= d:
+        if v > 0.0:
+            segments.append((v / a, -sign * a))
+        return
+    peak = math.sqrt(a * d + 0.5 * v * v)
+    if peak <= vmax:
+        segments.append(((peak - v) / a, sign * a))
+        segments.append((peak / a, -sign * a))
+        return
+    cruise = d - (vmax * vmax - v * v) / (2.0 * a) - vmax * vmax / (2.0 * a)
+    segments.append(((vmax - v) / a, sign * a))
+    segments.append((max(cruise, 0.0) / vmax, 0.0))
+    segments.append((vmax / a, -sign * a))
+
+
+def ramp(v, target, acceleration, dt):
+    """``(v_new, dx)``: speed ``v`` moved toward ``target`` at ``acceleration`` for ``dt`` s,
+    and the exact distance covered meanwhile (units as :func:`plan_trapezoid`)."""
+    dv = target - v
+    t_reach = abs(dv) / acceleration
+    if t_reach >= dt:
+        v_new = v + math.copysign(acceleration * dt, dv)
+        return v_new, 0.5 * (v + v_new) * dt
+    return target, 0.5 * (v + target) * t_reach + target * (dt - t_reach)
+
+
+def rotate_then_drive_step(yaw_error, distance_error, linear, angular, limits, dt):
+    """One period of the goal profile: turn in place to the goal heading, then drive straight.
+
+    Parameters
+    ----------
+    yaw_error : float
+        Goal heading minus commanded heading, rad (unwrapped: the way to turn).
+    distance_error : float
+        Remaining distance to the goal along the goal heading, m (negative: behind).
+    linear, angular : float
+        Commanded twist now, m/s and rad/s.
+    limits : MotionLimits
+    dt : float
+        Control period, s.
+
+    A translation in progress when the heading must change is braked to rest first (at
+    ``linear_acceleration``, a rotation left from cmd_vel at ``yaw_acceleration``), so the base
+    only ever turns in place or drives straight.
+    """
+    turning = abs(yaw_error) > HEADING_TOLERANCE or abs(angular) > REST_SPEED
+    if turning and abs(linear) > REST_SPEED:
+        lin, ds = ramp(linear, 0.0, limits.linear_acceleration, dt)
+        ang, dtheta = ramp(angular, 0.0, limits.yaw_acceleration, dt)
+        return Step(ds, dtheta, lin, ang)
+    if turning:
+        plan = plan_trapezoid(yaw_error, angular, limits.yaw_rate, limits.yaw_acceleration)
+        dtheta, ang = plan.sample(dt)
+        return Step(0.0, dtheta, 0.0, ang)
+    plan = plan_trapezoid(distance_error, linear, limits.linear_velocity,
+                          limits.linear_acceleration)
+    ds, lin = plan.sample(dt)
+    return Step(ds, 0.0, lin, 0.0, done=plan.duration <= dt)
+
+
+def velocity_step(linear, angular, target_linear, target_angular, limits, dt):
+    """One period of velocity mode: each channel ramps toward its target twist (m/s, rad/s)
+    within ``linear_acceleration`` / ``yaw_acceleration``."""
+    lin, ds = ramp(linear, target_linear, limits.linear_acceleration, dt)
+    ang, dtheta = ramp(angular, target_angular, limits.yaw_acceleration, dt)
+    done = lin == 0.0 and ang == 0.0 and target_linear == 0.0 and target_angular == 0.0
+    return Step(ds, dtheta, lin, ang, done=done)
+
+
+def stop_step(linear, angular, drive, deceleration, dt):
+    """One period of a stop: both wheels brake in proportion, the faster one at
+    ``deceleration`` (m/s^2 at its rim), so the base stays on its current arc."""
+    peak = drive.max_wheel_rate(linear, angular) * drive.wheel_radius
+    if peak <= REST_SPEED:
+        return Step(0.0, 0.0, 0.0, 0.0, done=True)
+    t_stop = peak / deceleration
+    if t_stop <= dt:
+        return Step(0.5 * linear * t_stop, 0.5 * angular * t_stop, 0.0, 0.0, done=True)
+    k = 1.0 - dt / t_stop
+    return Step(0.5 * linear * (1.0 + k) * dt, 0.5 * angular * (1.0 + k) * dt,
+                linear * k, angular * k)
+
+
+def clamp_twist(linear, angular, limits, drive, wheel_max_velocity):
+    """``(linear, angular, clamped)``: a requested twist (m/s, rad/s) within the speed limits
+    and the wheels' ``wheel_max_velocity`` (rad/s, same curvature); ``clamped`` if changed."""
+    lin = min(max(linear, -limits.linear_velocity), limits.linear_velocity)
+    ang = min(max(angular, -limits.yaw_rate), limits.yaw_rate)
+    if lin != linear or ang != angular:
+        # Keep the curvature the user asked for: scale both by the tighter limit.
+        scale = min(lin / linear if linear else 1.0, ang / angular if angular else 1.0)
+        lin, ang = linear * scale, angular * scale
+    lin, ang, scale = drive.scale_to_wheel_limit(lin, ang, wheel_max_velocity)
+    clamped = lin != linear or ang != angular
+    return lin, ang, clamped
