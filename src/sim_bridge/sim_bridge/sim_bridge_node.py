@@ -221,7 +221,7 @@ class SimBridgeNode(Node):
         last_stats = time.monotonic()
         self._pacer.reset(sim.time)
         try:
-            while self._running:
+            while self._running and self.context.ok():
                 while self._inbox:
                     self._inbox.popleft()()
                 due = sim.step()
@@ -240,8 +240,9 @@ class SimBridgeNode(Node):
                 if time.monotonic() - last_stats >= self.stats_period:
                     last_stats = time.monotonic()
                     self._publish_stats(stamp)
-        except Exception as exc:  # keep the node's exit visible rather than a silent thread
-            if self._running:
+        except Exception as exc:
+            # Ctrl-C shuts the context down under the loop's feet: that is a normal exit.
+            if self._running and self.context.ok():
                 self.get_logger().fatal(f'simulation loop stopped: {exc!r}')
                 raise
 

@@ -275,6 +275,12 @@ class SimWorld:
             raise ValueError(f'wheel targets must be finite, got {(left, right)!r}')
         self._wheel_target = target
 
+    def set_floor_friction(self, mu):
+        """Friction coefficient of the floor (1.0 by default); 0 makes the wheels spin freely."""
+        if not (math.isfinite(mu) and mu >= 0.0):
+            raise ValueError(f'friction must be >= 0, got {mu!r}')
+        self._client.changeDynamics(self._floor, -1, lateralFriction=float(mu))
+
     def wheel_targets(self):
         """The current wheel position targets (rad), (left, right)."""
         return self._wheel_target.copy()
