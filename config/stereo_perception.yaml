@@ -1,3 +1,30 @@
+# stereo_perception: finds the target in both images and triangulates it with the head joint
+# angles interpolated at the images' stamp. Units in brackets; the node refuses values outside
+# the ranges given in each parameter's description.
 stereo_perception:
   ros__parameters:
     use_sim_time: true
+    detector: color_blob            # color_blob (red sphere) | checkerboard
+    # color_blob: HSV box; hue_min > hue_max wraps through 0 deg (red).
+    hue_min: 340.0                  # [deg]
+    hue_max: 20.0                   # [deg]
+    saturation_min: 0.5             # [0..1]
+    value_min: 0.15                 # [0..1]
+    min_area: 6.0                   # [px]
+    # checkerboard: inner corners (the printed board has 7 x 5 squares).
+    checkerboard_cols: 6
+    checkerboard_rows: 4
+    checkerboard_subpix_window: 3   # [px] largest cornerSubPix half window
+    checkerboard_upscale: 2         # image enlargement before the corner search
+    output_frame: base_link
+    pair_tolerance: 0.002           # [s] left/right stamps of one pair
+    joint_buffer_duration: 2.0      # [s] joint-state history kept
+    max_joint_lag: 0.1              # [s] images may wait this long for the joint state after them
+    max_reprojection_error: 2.0     # [px]
+    min_depth: 0.05                 # [m] in front of both cameras
+    use_border_detections: false
+    joint_offsets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [rad] deliberately wrong model when non-zero
+    publish_debug_images: false
+    max_stamp_age: 1.0              # [s]
+    max_stamp_lead: 0.5             # [s]
+    warning_period: 2.0             # [s]

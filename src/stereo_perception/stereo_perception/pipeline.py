@@ -1,0 +1,397 @@
+"""Stereo perception without ROS: detect per image, pair by stamp, triangulate at that instant.
+
+Pure Python (numpy, OpenCV), no rclpy: the node feeds it decoded messages and publishes what
+comes out. The flow:
+
+1. :meth:`StereoPerception.add_joint_state` stores head joint angles in a
+   :class:`~head_kinematics.joint_buffer.JointBuffer`.
+2. :meth:`StereoPerception.add_image` checks one image against its camera's intrinsics
+   (:meth:`StereoPerception.image_problem` first, on the message's size and encoding), runs the
+   detector at once (so a camera's pixel is known even when the other camera's image never
+   comes or does not show the target) and pairs it with the other camera's image of the same
+   stamp.
+3. A pair where both cameras see the target is triangulated with both camera poses computed
+   by :class:`~head_kinematics.robot_model.HeadModel` at the joint angles interpolated at the
+   images' stamp. A pair newer than the newest joint state waits for the joint state that
+   brackets it, up to ``max_joint_lag`` seconds; beyond that it is dropped as stale.
+
+Every dropped input has a reason code (the constants below) and a message with numbers.
+"""
+
+from collections import deque
+from dataclasses import dataclass, field
+import math
+
+import cv2
+import numpy as np
+
+from head_kinematics.description import HEAD_JOINTS
+from head_kinematics.joint_buffer import EMPTY, JointBuffer, TOO_NEW, TOO_OLD
+from head_kinematics.robot_model import HeadModel
+from head_kinematics.transforms import invert_transform, transform_point
+
+from .detectors import check_rgb
+from .triangulation import Intrinsics, project_point, triangulate
+
+__all__ = [
+    'SIDES',
+    'OUTPUT_FRAMES',
+    'ImageOutcome',
+    'StereoOutcome',
+    'StereoPairer',
+    'StereoPerception',
+    'annotate',
+    'NO_CAMERA_INFO',
+    'SIZE_MISMATCH',
+    'ENCODING',
+    'NO_JOINT_STATE',
+    'IMAGE_TOO_OLD',
+    'JOINT_STATE_STALE',
+    'NOT_SEEN',
+    'LEFT_ONLY',
+    'RIGHT_ONLY',
+    'AT_BORDER',
+    'UNPAIRED',
+]
+
+SIDES = ('left', 'right')
+#: Frames ``target/point`` can be expressed in: base_link and the head's links.
+OUTPUT_FRAMES = ('base_link', 'neck_pan_link', 'neck_tilt_link', 'left_camera_optical_frame',
+                 'right_camera_optical_frame')
+
+NO_CAMERA_INFO = 'no_camera_info'
+SIZE_MISMATCH = 'size_mismatch'
+ENCODING = 'encoding'
+NO_JOINT_STATE = 'no_joint_state'
+IMAGE_TOO_OLD = 'image_older_than_joint_buffer'
+JOINT_STATE_STALE = 'joint_state_stale'
+NOT_SEEN = 'not_seen'
+LEFT_ONLY = 'left_only'
+RIGHT_ONLY = 'right_only'
+AT_BORDER = 'at_image_border'
+UNPAIRED = 'unpaired'
+
+
+@dataclass(frozen=True)
+class ImageOutcome:
+    """One image after detection: ``detection`` (or None), ``reason`` if it was dropped."""
+
+    side: str
+    stamp: float
+    detection: object = None
+    reason: str | None = None
+    message: str = ''
+
+
+@dataclass
+class StereoOutcome:
+    """One stereo pair's result.
+
+    ``point``: the target (3,) in ``frame`` (m), or None with ``reason`` / ``message`` saying
+    why. ``detections``: (left, right) detections or None. ``joints``: the six head angles
+    (rad) used. ``triangulation``: the :class:`~stereo_perception.triangulation.Triangulation`
+    when one was attempted. ``reprojected``: (left_uv, right_uv) px of the point.
+    ``images``: the pair's RGB images when the perception keeps them (debug output).
+    """
+
+    stamp: float
+    frame: str
+    detections: tuple = (None, None)
+    joints: np.ndarray | None = None
+    point: np.ndarray | None = None
+    triangulation: object = None
+    reprojected: tuple = (None, None)
+    reason: str | None = None
+    message: str = ''
+    joint_gap: float = 0.0
+    images: tuple = field(default=(None, None), repr=False)
+
+    @property
+    def ok(self):
+        """True when a 3D point was produced."""
+        return self.point is not None
+
+
+class StereoPairer:
+    """Pairs left and right items whose stamps differ by at most ``tolerance`` seconds.
+
+    Keeps the ``depth`` newest unpaired items per side; an item older than the one a pair is
+    made with can no longer pair and is returned by :meth:`add` as discarded.
+    """
+
+    def __init__(self, tolerance=0.002, depth=4):
+        if not (math.isfinite(tolerance) and tolerance >= 0.0):
+            raise ValueError(f'tolerance must be a non-negative number of seconds, '
+                             f'got {tolerance!r}')
+        if int(depth) < 1:
+            raise ValueError(f'depth must be at least 1, got {depth!r}')
+        self.tolerance = float(tolerance)
+        self.depth = int(depth)
+        self._queues = {side: deque() for side in SIDES}
+
+    def add(self, side, stamp, item):
+        """Add an item; return ``(pair, discarded)``.
+
+        ``pair`` is ``(stamp, left_item, right_item)`` (stamp of the left item) or None;
+        ``discarded`` lists ``(side, stamp, item)`` that can never pair any more.
+        """
+        if side not in SIDES:
+            raise ValueError(f'side must be one of {SIDES}, got {side!r}')
+        other = 'right' if side == 'left' else 'left'
+        queue, others = self._queues[side], self._queues[other]
+        discarded = []
+        best = None
+        for i, (t, _) in enumerate(others):
+            if abs(t - stamp) <= self.tolerance and (
+                    best is None or abs(t - stamp) < abs(others[best][0] - stamp)):
+                best = i
+        if best is None:
+            queue.append((stamp, item))
+            while len(queue) > self.depth:
+                t, old = queue.popleft()
+                discarded.append((side, t, old))
+            return None, discarded
+        for _ in range(best):
+            t, old = others.popleft()
+            discarded.append((other, t, old))
+        t_other, other_item = others.popleft()
+        # Items of this side older than the pair can no longer find a partner either.
+        while queue and queue[0][0] < stamp:
+            t, old = queue.popleft()
+            discarded.append((side, t, old))
+        if side == 'left':
+            return (stamp, item, other_item), discarded
+        return (t_other, other_item, item), discarded
+
+    def clear(self):
+        """Forget every unpaired item."""
+        for q in self._queues.values():
+            q.clear()
+
+
+@dataclass
+class _Frame:
+    stamp: float
+    detection: object
+    intrinsics: Intrinsics
+    image: np.ndarray | None
+
+
+class StereoPerception:
+    """Target detection, stereo pairing, joint interpolation and triangulation.
+
+    Parameters
+    ----------
+    detector : object
+        A detector of :mod:`stereo_perception.detectors` (``detect(rgb) -> Detection | None``).
+    model : HeadModel, optional
+        Kinematics giving the camera poses; a model with ``joint_offsets`` is a deliberately
+        wrong one. Defaults to the nominal model.
+    output_frame : str
+        Frame of the output point, one of :data:`OUTPUT_FRAMES`.
+    pair_tolerance : float
+        Largest stamp difference (s) between the two images of a pair.
+    joint_buffer_duration : float
+        Seconds of joint states kept; older images cannot be triangulated.
+    max_joint_lag : float
+        A pair may be newer than the newest joint state by at most this (s): it then waits for
+        the joint state after it; newer pairs are dropped as stale.
+    max_reprojection_error : float
+        Reject a point whose reprojection error exceeds this in either image (px).
+    min_depth : float
+        Reject a point less than this far (m) in front of either camera.
+    use_border_detections : bool
+        Triangulate a target that touches the image border (its centroid is then biased).
+    keep_images : bool
+        Keep the pair's images in the outcome (for annotated debug images).
+    """
+
+    def __init__(self, detector, model=None, output_frame='base_link', pair_tolerance=0.002,
+                 joint_buffer_duration=2.0, max_joint_lag=0.1, max_reprojection_error=2.0,
+                 min_depth=0.05, use_border_detections=False, keep_images=False):
+        if output_frame not in OUTPUT_FRAMES:
+            raise ValueError(f'output_frame must be one of {OUTPUT_FRAMES}, got {output_frame!r}')
+        for name, value in (('max_joint_lag', max_joint_lag),
+                            ('max_reprojection_error', max_reprojection_error),
+                            ('min_depth', min_depth)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+                raise ValueError(f'{name} must be a non-negative number, got {value!r}')
+        self.detector = detector
+        self.model = model if model is not None else HeadModel()
+        self.output_frame = output_frame
+        self.max_joint_lag = float(max_joint_lag)
+        self.max_reprojection_error = float(max_reprojection_error)
+        self.min_depth = float(min_depth)
+        self.use_border_detections = bool(use_border_detections)
+        self.keep_images = bool(keep_images)
+        self.buffer = JointBuffer(HEAD_JOINTS, duration=joint_buffer_duration,
+                                  max_extrapolation=0.0)
+        self.pairer = StereoPairer(pair_tolerance)
+        self.intrinsics = {side: None for side in SIDES}
+        self.camera_frames = {side: self.model.camera[side].frame for side in SIDES}
+        self._waiting = deque()
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    def set_camera_info(self, side, k, d, width, height):
+        """Store one camera's intrinsics (K row-major 9, D, size px); ``ValueError`` if bad."""
+        if side not in SIDES:
+            raise ValueError(f'side must be one of {SIDES}, got {side!r}')
+        self.intrinsics[side] = Intrinsics.from_values(k, d, width, height)
+
+    def image_problem(self, side, width, height, encoding):
+        """``(reason, message)`` if an image of this size and encoding cannot be used, else
+        ``(None, '')``: no camera info yet, size unlike the camera info, unusable encoding."""
+        cam = self.intrinsics[side]
+        if cam is None:
+            return NO_CAMERA_INFO, f'no valid {side} camera_info received yet'
+        if (width, height) != (cam.width, cam.height):
+            return SIZE_MISMATCH, (f'{side} image is {width} x {height} px but its camera_info '
+                                   f'says {cam.width} x {cam.height}')
+        if encoding not in self.detector.encodings:
+            return ENCODING, (f'{side} image encoding {encoding!r} not usable by the '
+                              f'{self.detector.name} detector (one of '
+                              f'{", ".join(self.detector.encodings)})')
+        return None, ''
+
+    def add_joint_state(self, stamp, joints):
+        """Store head joints at ``stamp`` (s) from ``{name: position}`` or ``{name: (position,
+        velocity)}`` (rad, rad/s); return the waiting pairs it completes (StereoOutcome list).
+
+        Raises ``ValueError`` when a head joint is missing or a value is not finite.
+        """
+        self.buffer.add(stamp, joints)
+        done = []
+        while self._waiting and self._waiting[0][0] <= self.buffer.newest:
+            stamp_w, left, right = self._waiting.popleft()
+            done.append(self._triangulate(stamp_w, left, right))
+        return done
+
+    def add_image(self, side, stamp, image):
+        """Detect the target in one RGB image stamped ``stamp`` (s) and pair it.
+
+        Returns ``(image_outcome, stereo_outcomes)``: the detection of this image, and the
+        results of the pairs it completed or made impossible (waiting pairs gone stale).
+        Call :meth:`image_problem` first: an image with a problem raises ``ValueError`` here.
+        """
+        reason, message = self.image_problem(side, image.shape[1], image.shape[0], 'rgb8')
+        if reason is not None:
+            raise ValueError(message)
+        image = check_rgb(image)
+        detection = self.detector.detect(image)
+        frame = _Frame(stamp, detection, self.intrinsics[side],
+                       image if self.keep_images else None)
+        outcomes = self._expire_waiting(stamp)
+        pair, _ = self.pairer.add(side, stamp, frame)
+        if pair is not None:
+            result = self._pair(*pair)
+            if result is not None:
+                outcomes.append(result)
+        return ImageOutcome(side, stamp, detection), outcomes
+
+    # -- processing --------------------------------------------------------------------------
+
+    def _expire_waiting(self, stamp):
+        out = []
+        while self._waiting and stamp - self._waiting[0][0] > self.max_joint_lag:
+            stamp_w, left, right = self._waiting.popleft()
+            newest = self.buffer.newest
+            lag = 'none received' if newest is None else f'newest {stamp_w - newest:.3f} s older'
+            out.append(self._outcome(stamp_w, left, right, reason=JOINT_STATE_STALE,
+                                     message=f'no joint state after the images of '
+                                     f'{stamp_w:.3f} s arrived within {self.max_joint_lag:.3f} '
+                                     f's ({lag})'))
+        return out
+
+    def _outcome(self, stamp, left, right, **kwargs):
+        images = (left.image, right.image) if self.keep_images else (None, None)
+        return StereoOutcome(stamp=stamp, frame=self.output_frame,
+                             detections=(left.detection, right.detection), images=images,
+                             **kwargs)
+
+    def _pair(self, stamp, left, right):
+        dl, dr = left.detection, right.detection
+        if dl is None and dr is None:
+            return self._outcome(stamp, left, right, reason=NOT_SEEN,
+                                 message='target seen by neither camera')
+        if dr is None:
+            return self._outcome(stamp, left, right, reason=LEFT_ONLY,
+                                 message='target seen by the left camera only')
+        if dl is None:
+            return self._outcome(stamp, left, right, reason=RIGHT_ONLY,
+                                 message='target seen by the right camera only')
+        if not self.use_border_detections and (dl.touches_border or dr.touches_border):
+            sides = [s for s, d in zip(SIDES, (dl, dr)) if d.touches_border]
+            return self._outcome(stamp, left, right, reason=AT_BORDER,
+                                 message=f'target cut by the {" and ".join(sides)} image '
+                                 'border')
+        lookup = self.buffer.lookup(stamp)
+        if lookup.reason == TOO_NEW:
+            lag = stamp - self.buffer.newest
+            if lag <= self.max_joint_lag:
+                self._waiting.append((stamp, left, right))
+                return None
+            return self._outcome(stamp, left, right, reason=JOINT_STATE_STALE,
+                                 message=f'images {lag:.3f} s newer than the last joint state '
+                                 f'(at most {self.max_joint_lag:.3f} s allowed)')
+        if lookup.reason == EMPTY:
+            return self._outcome(stamp, left, right, reason=NO_JOINT_STATE,
+                                 message='no joint state received yet')
+        if lookup.reason == TOO_OLD:
+            return self._outcome(stamp, left, right, reason=IMAGE_TOO_OLD,
+                                 message=f'images older than the joint buffer: '
+                                 f'{lookup.message}')
+        return self._triangulate(stamp, left, right, lookup)
+
+    def _triangulate(self, stamp, left, right, lookup=None):
+        if lookup is None:
+            lookup = self.buffer.lookup(stamp)
+            if not lookup.ok:
+                return self._outcome(stamp, left, right, reason=IMAGE_TOO_OLD,
+                                     message=lookup.message)
+        q = lookup.positions
+        links = self.model.link_transforms(q)
+        poses = [links[self.camera_frames[s]] for s in SIDES]
+        tri = triangulate(left.detection.uv, right.detection.uv, left.intrinsics,
+                          right.intrinsics, poses[0], poses[1],
+                          max_reprojection_error=self.max_reprojection_error,
+                          min_depth=self.min_depth)
+        reference = tri.point if tri.ok else tri.point_linear
+        reprojected = tuple(
+            project_point(reference, pose, frame.intrinsics)[0]
+            if np.all(np.isfinite(reference)) else None
+            for pose, frame in zip(poses, (left, right)))
+        point = None
+        if tri.ok:
+            point = tri.point
+            if self.output_frame != 'base_link':
+                point = transform_point(invert_transform(links[self.output_frame]), point)
+        return self._outcome(stamp, left, right, joints=q, point=point, triangulation=tri,
+                             reprojected=reprojected, reason=tri.reason, message=tri.message,
+                             joint_gap=lookup.gap)
+
+
+def annotate(image, detection=None, reprojected=None, text=''):
+    """A copy of an RGB image with the detection (green cross), the reprojected 3D point
+    (magenta circle) and a line of text drawn on it."""
+    out = np.array(check_rgb(image), copy=True)
+    if detection is not None:
+        u, v = detection.u, detection.v
+        if detection.corners is not None:
+            for cu, cv in detection.corners:
+                cv2.circle(out, (int(round(cu)), int(round(cv))), 2, (255, 255, 0), 1,
+                           cv2.LINE_AA)
+        r = max(4, int(round(detection.radius)) + 3)
+        # Sub-pixel drawing: 4 fractional bits.
+        s = 16
+        cu, cv = int(round(u * s)), int(round(v * s))
+        cv2.line(out, (cu - r * s, cv), (cu + r * s, cv), (0, 255, 0), 1, cv2.LINE_AA, 4)
+        cv2.line(out, (cu, cv - r * s), (cu, cv + r * s), (0, 255, 0), 1, cv2.LINE_AA, 4)
+    if reprojected is not None and np.all(np.isfinite(reprojected)):
+        pu, pv = reprojected
+        cv2.circle(out, (int(round(pu * 16)), int(round(pv * 16))), 6 * 16, (255, 0, 255), 1,
+                   cv2.LINE_AA, 4)
+    if text:
+        cv2.putText(out, text, (4, out.shape[0] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4,
+                    (255, 255, 255), 1, cv2.LINE_AA)
+    return out

@@ -1,0 +1,279 @@
+"""ROS node: the target in both camera images, triangulated with the joint angles of their instant.
+
+Thin wrapper around :class:`stereo_perception.pipeline.StereoPerception`: parameters, topics,
+message conversion and throttled warnings. Topics (``interfaces.md``):
+
+* subscribes ``stereo/{left,right}/image_raw``, ``stereo/{left,right}/camera_info`` and
+  ``joint_states`` (sensor-data QoS);
+* publishes ``target/point`` (PointStamped in ``output_frame``, stamp = the images' stamp),
+  ``target/{left,right}_pixel`` (PointStamped x = u, y = v px, z = 0, in that camera's optical
+  frame; whenever that camera sees the target), ``stereo_perception/status``
+  (DiagnosticArray per stereo pair: outcome, reprojection errors, range) and, with
+  ``publish_debug_images``, ``stereo/{left,right}/debug_image`` (annotated rgb8).
+"""
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import PointStamped
+from rclpy.node import Node
+from sensor_msgs.msg import CameraInfo, Image, JointState
+
+from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
+from head_kinematics.robot_model import HeadModel
+from head_kinematics.ros_utils import (array_from_image, COMMAND_QOS, declare_parameter,
+                                       image_from_array, parse_joint_state, ParameterValueError,
+                                       run_node, SENSOR_PUB_QOS, SENSOR_SUB_QOS, sec_to_stamp,
+                                       stamp_problem, stamp_to_sec)
+
+from .detectors import DETECTORS, make_detector
+from .pipeline import annotate, OUTPUT_FRAMES, SIDES, StereoPerception
+
+__all__ = ['StereoPerceptionNode', 'main']
+
+
+class StereoPerceptionNode(Node):
+    """Detects the target per image, pairs images by stamp and publishes its 3D position."""
+
+    def __init__(self, **kwargs):
+        super().__init__('stereo_perception', **kwargs)
+        p = self._declare_parameters()
+        detector_params = ({'hue_min': p['hue_min'], 'hue_max': p['hue_max'],
+                            'saturation_min': p['saturation_min'],
+                            'value_min': p['value_min'], 'min_area': p['min_area']}
+                           if p['detector'] == 'color_blob' else
+                           {'cols': p['checkerboard_cols'], 'rows': p['checkerboard_rows'],
+                            'subpix_window': p['checkerboard_subpix_window'],
+                            'upscale': p['checkerboard_upscale']})
+        try:
+            detector = make_detector(p['detector'], **detector_params)
+        except ValueError as exc:
+            raise ParameterValueError(f'detector {p["detector"]!r}: {exc}') from None
+        self._perception = StereoPerception(
+            detector, model=HeadModel(joint_offsets=p['joint_offsets']),
+            output_frame=p['output_frame'], pair_tolerance=p['pair_tolerance'],
+            joint_buffer_duration=p['joint_buffer_duration'], max_joint_lag=p['max_joint_lag'],
+            max_reprojection_error=p['max_reprojection_error'], min_depth=p['min_depth'],
+            use_border_detections=p['use_border_detections'],
+            keep_images=p['publish_debug_images'])
+        self._params = p
+        self._loggers = {}
+        self._point_pub = self.create_publisher(PointStamped, 'target/point', COMMAND_QOS)
+        self._pixel_pubs = {s: self.create_publisher(PointStamped, f'target/{s}_pixel',
+                                                     COMMAND_QOS) for s in SIDES}
+        self._status_pub = self.create_publisher(DiagnosticArray, 'stereo_perception/status',
+                                                 COMMAND_QOS)
+        self._debug_pubs = ({s: self.create_publisher(Image, f'stereo/{s}/debug_image',
+                                                      SENSOR_PUB_QOS) for s in SIDES}
+                            if p['publish_debug_images'] else {})
+        self._subs = [
+            self.create_subscription(JointState, 'joint_states', self._on_joint_state,
+                                     SENSOR_SUB_QOS)]
+        for side in SIDES:
+            self._subs.append(self.create_subscription(
+                Image, f'stereo/{side}/image_raw',
+                lambda msg, s=side: self._on_image(s, msg), SENSOR_SUB_QOS))
+            self._subs.append(self.create_subscription(
+                CameraInfo, f'stereo/{side}/camera_info',
+                lambda msg, s=side: self._on_camera_info(s, msg), SENSOR_SUB_QOS))
+        self.get_logger().info(
+            f'detector {p["detector"]}, output frame {p["output_frame"]}, joint offsets '
+            f'{list(p["joint_offsets"])} rad')
+
+    def _declare_parameters(self):
+        d = lambda *a, **k: declare_parameter(self, *a, **k)  # noqa: E731
+        p = {}
+        p['detector'] = d('detector', 'color_blob', 'Target detector', choices=tuple(DETECTORS))
+        p['hue_min'] = d('hue_min', 340.0, 'color_blob: lower hue bound; above hue_max the '
+                         'range wraps through 0 (red)', unit='deg', min_value=0.0,
+                         max_value=360.0)
+        p['hue_max'] = d('hue_max', 20.0, 'color_blob: upper hue bound', unit='deg',
+                         min_value=0.0, max_value=360.0)
+        p['saturation_min'] = d('saturation_min', 0.5, 'color_blob: minimum saturation; lower '
+                                'admits grey floor pixels', unit='1', min_value=0.0,
+                                max_value=1.0)
+        p['value_min'] = d('value_min', 0.15, 'color_blob: minimum brightness; higher loses '
+                           'the shaded rim and biases the centroid', unit='1', min_value=0.0,
+                           max_value=1.0)
+        p['min_area'] = d('min_area', 6.0, 'color_blob: smallest blob taken as the target',
+                          unit='px', min_value=1.0, max_value=120000.0)
+        p['checkerboard_cols'] = d('checkerboard_cols', 6, 'checkerboard: inner corners per '
+                                   'row (squares - 1)', unit='1', min_value=2, max_value=50)
+        p['checkerboard_rows'] = d('checkerboard_rows', 4, 'checkerboard: inner corners per '
+                                   'column (squares - 1)', unit='1', min_value=2, max_value=50)
+        p['checkerboard_subpix_window'] = d(
+            'checkerboard_subpix_window', 3, 'checkerboard: largest cornerSubPix half window '
+            '(shrunk to 0.4 of the image square size)', unit='px', min_value=1, max_value=20)
+        p['checkerboard_upscale'] = d(
+            'checkerboard_upscale', 2, 'checkerboard: image enlargement before the corner '
+            'search (small boards need it; 1 = off, faster)', unit='1', min_value=1,
+            max_value=4)
+        p['output_frame'] = d('output_frame', 'base_link', 'Frame of target/point',
+                              choices=OUTPUT_FRAMES)
+        p['pair_tolerance'] = d('pair_tolerance', 0.002, 'Largest stamp difference between the '
+                                'left and right image of a pair', unit='s', min_value=0.0,
+                                max_value=0.1)
+        p['joint_buffer_duration'] = d('joint_buffer_duration', 2.0, 'Joint-state history '
+                                       'kept; older images are dropped', unit='s',
+                                       min_value=0.1, max_value=60.0)
+        p['max_joint_lag'] = d('max_joint_lag', 0.1, 'How far the newest joint state may lag '
+                               'behind the images (they wait for it); more is dropped as stale',
+                               unit='s', min_value=0.0, max_value=2.0)
+        p['max_reprojection_error'] = d('max_reprojection_error', 2.0, 'Reject a 3D point '
+                                        'whose reprojection error exceeds this in either image',
+                                        unit='px', min_value=0.01, max_value=1000.0)
+        p['min_depth'] = d('min_depth', 0.05, 'Reject a 3D point closer than this in front of '
+                           'either camera (or behind it)', unit='m', min_value=0.0,
+                           max_value=100.0)
+        p['use_border_detections'] = d('use_border_detections', False, 'Triangulate a target '
+                                       'cut by the image border (its centre is then biased)')
+        p['joint_offsets'] = d('joint_offsets', [0.0] * 6, 'Added to the measured head joints '
+                               'before the kinematics (a deliberately wrong model), '
+                               'HEAD_JOINTS order', unit='rad', min_value=-0.5, max_value=0.5)
+        if len(p['joint_offsets']) != 6:
+            raise ParameterValueError('parameter joint_offsets: value '
+                                      f'{list(p["joint_offsets"])} must have 6 entries '
+                                      f'({", ".join(HEAD_JOINTS)})')
+        p['publish_debug_images'] = d('publish_debug_images', False, 'Publish annotated images '
+                                      'on stereo/<side>/debug_image')
+        p['max_stamp_age'] = d('max_stamp_age', 1.0, 'Drop inputs stamped longer ago than this '
+                               '(node clock)', unit='s', min_value=0.01, max_value=60.0)
+        p['max_stamp_lead'] = d('max_stamp_lead', 0.5, 'Drop inputs stamped further in the '
+                                'future than this (node clock)', unit='s', min_value=0.0,
+                                max_value=60.0)
+        p['warning_period'] = d('warning_period', 2.0, 'Throttle period of the warning of each '
+                                'drop reason', unit='s', min_value=0.0, max_value=600.0)
+        return p
+
+    # -- helpers -----------------------------------------------------------------------------
+
+    def _warn(self, reason, message):
+        # One logger per reason: rclpy throttles per call site, and one reason's flood must not
+        # hide another.
+        logger = self._loggers.get(reason)
+        if logger is None:
+            logger = self._loggers[reason] = self.get_logger().get_child(reason)
+        logger.warning(f'dropped: {message}',
+                       throttle_duration_sec=self._params['warning_period'])
+
+    def _stamp_problem(self, stamp):
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if now <= 0.0:
+            # Simulated time not received yet: no reference to judge a stamp against.
+            return None if stamp > 0.0 else 'zero stamp'
+        return stamp_problem(stamp, now, self._params['max_stamp_age'],
+                             self._params['max_stamp_lead'])
+
+    # -- callbacks ---------------------------------------------------------------------------
+
+    def _on_camera_info(self, side, msg):
+        try:
+            self._perception.set_camera_info(side, msg.k, msg.d, msg.width, msg.height)
+        except ValueError as exc:
+            self._perception.intrinsics[side] = None
+            self._warn('bad_camera_info', f'{side} camera_info: {exc}')
+
+    def _on_joint_state(self, msg):
+        try:
+            joints = parse_joint_state(msg, known_names=ALL_JOINTS)
+        except ValueError as exc:
+            self._warn('bad_joint_state', f'joint_states: {exc}')
+            return
+        if not any(name in joints for name in HEAD_JOINTS):
+            return  # a wheels-only message: nothing for the cameras
+        stamp = stamp_to_sec(msg.header.stamp)
+        problem = self._stamp_problem(stamp)
+        if problem:
+            self._warn('bad_joint_state', f'joint_states: {problem}')
+            return
+        try:
+            outcomes = self._perception.add_joint_state(stamp, joints)
+        except ValueError as exc:
+            self._warn('bad_joint_state', f'joint_states: {exc}')
+            return
+        for outcome in outcomes:
+            self._publish_stereo(outcome)
+
+    def _on_image(self, side, msg):
+        stamp = stamp_to_sec(msg.header.stamp)
+        reason, message = self._perception.image_problem(side, msg.width, msg.height,
+                                                         msg.encoding)
+        if reason is None:
+            problem = self._stamp_problem(stamp)
+            if problem:
+                reason, message = 'bad_stamp', f'{side} image: {problem}'
+        if reason is None:
+            try:
+                rgb = array_from_image(msg)
+            except ValueError as exc:
+                reason, message = 'bad_image', f'{side} image: {exc}'
+        if reason is not None:
+            self._warn(reason, message)
+            self._publish_status(msg.header.stamp, DiagnosticStatus.WARN, reason, message, [])
+            return
+        image_outcome, outcomes = self._perception.add_image(side, stamp, rgb)
+        det = image_outcome.detection
+        if det is not None:
+            pixel = PointStamped()
+            pixel.header.stamp = msg.header.stamp
+            pixel.header.frame_id = self._perception.camera_frames[side]
+            pixel.point.x, pixel.point.y = det.u, det.v
+            self._pixel_pubs[side].publish(pixel)
+        for outcome in outcomes:
+            self._publish_stereo(outcome)
+
+    # -- outputs -----------------------------------------------------------------------------
+
+    def _publish_stereo(self, outcome):
+        stamp = sec_to_stamp(outcome.stamp)
+        tri = outcome.triangulation
+        values = []
+        if tri is not None:
+            values = [('reprojection_error_left', f'{tri.errors[0]:.4f}'),
+                      ('reprojection_error_right', f'{tri.errors[1]:.4f}'),
+                      ('depth_left', f'{tri.depths[0]:.4f}'),
+                      ('depth_right', f'{tri.depths[1]:.4f}'),
+                      ('joint_sample_gap', f'{outcome.joint_gap:.4f}')]
+        if outcome.ok:
+            msg = PointStamped()
+            msg.header.stamp = stamp
+            msg.header.frame_id = outcome.frame
+            msg.point.x, msg.point.y, msg.point.z = (float(c) for c in outcome.point)
+            self._point_pub.publish(msg)
+            self._publish_status(stamp, DiagnosticStatus.OK, 'ok', 'target triangulated', values)
+        else:
+            seen_once = outcome.reason in ('left_only', 'right_only', 'not_seen')
+            if not seen_once:
+                self._warn(outcome.reason, outcome.message)
+            self._publish_status(stamp, DiagnosticStatus.OK if seen_once else
+                                 DiagnosticStatus.WARN, outcome.reason, outcome.message, values)
+        if self._debug_pubs and outcome.images[0] is not None:
+            self._publish_debug(outcome, stamp)
+
+    def _publish_status(self, stamp, level, reason, message, values):
+        status = DiagnosticStatus(level=level, name='stereo_perception', message=message,
+                                  hardware_id='stereo')
+        status.values = [KeyValue(key='outcome', value=reason)] + [
+            KeyValue(key=k, value=v) for k, v in values]
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = stamp
+        self._status_pub.publish(array)
+
+    def _publish_debug(self, outcome, stamp):
+        tri = outcome.triangulation
+        for i, side in enumerate(SIDES):
+            text = outcome.reason or 'ok'
+            if tri is not None:
+                text = (f'{text} z={tri.depths[i]:.2f}m e={tri.errors[i]:.2f}px'
+                        if tri.ok else text)
+            img = annotate(outcome.images[i], outcome.detections[i], outcome.reprojected[i],
+                           text)
+            self._debug_pubs[side].publish(image_from_array(
+                img, stamp, self._perception.camera_frames[side]))
+
+
+def main(args=None):
+    """Entry point of the ``stereo_perception`` executable."""
+    run_node(StereoPerceptionNode, args=args)
+
+
+if __name__ == '__main__':
+    main()
