@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from head_kinematics.description import HEAD_JOINTS, load_description
-from sim_bridge.render import FloorLayer, projection_matrix_from_K
+from sim_bridge.render import FloorLayer, projection_matrix_from_K, SKY_RGB
 from sim_bridge.simulation import Pacer, RateMeter, Simulation, Ticker
 
 DESC = load_description()
@@ -170,6 +170,6 @@ def test_floor_layer_depth_and_horizon():
     # Row v sees the floor at depth 1.25 fy / (v - cy).
     for v in (170, 200, 299):
         np.testing.assert_allclose(depth[v], 1.25 * 350.0 / (v - 149.5))
-    assert rgb[:167].std() == 0.0 and rgb[200:].std() > 10.0
+    assert np.all(rgb[:167] == SKY_RGB) and rgb[200:].std() > 10.0
     red = (rgb[:, :, 0].astype(int) > 90) & (rgb[:, :, 1] < 0.3 * rgb[:, :, 0])
     assert not red.any()
