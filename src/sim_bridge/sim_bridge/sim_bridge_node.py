@@ -55,6 +55,7 @@ class SimBridgeNode(Node):
         self._pacer = Pacer(p['real_time_factor'])
         self._meter = RateMeter(window=max(2.0, self.stats_period))
         self._inbox = deque()
+        self._last_warning = {}
 
         self._pub_clock = self.create_publisher(
             Clock, 'clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -153,29 +154,35 @@ class SimBridgeNode(Node):
 
     # -- inputs (executor thread) ------------------------------------------------------------
 
+    def _warn(self, text, key=None):
+        """A warning throttled per reason (``key``, the text by default), not per call site."""
+        key = text if key is None else key
+        now = time.monotonic()
+        if now - self._last_warning.get(key, -math.inf) >= _THROTTLE:
+            if len(self._last_warning) > 1000:  # a flood of distinct texts: start afresh
+                self._last_warning.clear()
+            self._last_warning[key] = now
+            self.get_logger().warning(text)
+
     def _on_head_command(self, msg):
         try:
             targets = parse_trajectory_point(msg, HEAD_JOINTS)
         except ValueError as exc:
-            self.get_logger().warning(f'head command dropped: {exc}',
-                                      throttle_duration_sec=_THROTTLE)
+            self._warn(f'head command dropped: {exc}')
             return
         self._inbox.append(lambda: self._apply_head(targets))
 
     def _apply_head(self, targets):
         clamped = self.sim.command_head(targets)
         if clamped:
-            self.get_logger().warning(
-                'head command clamped to the joint range: ' + ', '.join(
-                    f'{n} {targets[n]:.4f} rad' for n in clamped),
-                throttle_duration_sec=_THROTTLE)
+            self._warn('head command clamped to the joint range: ' + ', '.join(
+                f'{n} {targets[n]:.4f} rad' for n in clamped), key='clamped')
 
     def _on_wheel_command(self, msg):
         try:
             targets = parse_trajectory_point(msg, WHEEL_JOINTS)
         except ValueError as exc:
-            self.get_logger().warning(f'wheel command dropped: {exc}',
-                                      throttle_duration_sec=_THROTTLE)
+            self._warn(f'wheel command dropped: {exc}')
             return
         self._inbox.append(lambda: self._apply_wheels(targets))
 
@@ -183,20 +190,18 @@ class SimBridgeNode(Node):
         try:
             self.sim.command_wheels(targets, max_jump=self.wheel_target_window)
         except ValueError as exc:
-            self.get_logger().warning(f'wheel command dropped: {exc}',
-                                      throttle_duration_sec=_THROTTLE)
+            self._warn(f'wheel command dropped: {exc}', key='wheel window')
 
     def _on_set_target(self, msg):
         p = msg.pose.position
         xyz = (p.x, p.y, p.z)
         if msg.header.frame_id not in ('', 'world'):
-            self.get_logger().warning(
-                f'sim/set_target_pose dropped: frame {msg.header.frame_id!r} is not world',
-                throttle_duration_sec=_THROTTLE)
+            self._warn(f'sim/set_target_pose dropped: frame {msg.header.frame_id!r} is not '
+                       'world', key='target frame')
             return
         if not all(math.isfinite(v) for v in xyz):
-            self.get_logger().warning(f'sim/set_target_pose dropped: non-finite position {xyz}',
-                                      throttle_duration_sec=_THROTTLE)
+            self._warn(f'sim/set_target_pose dropped: non-finite position {xyz}',
+                       key='target nan')
             return
         self._inbox.append(lambda: self.sim.set_target_override(xyz))
 
