@@ -1,0 +1,42 @@
+"""Launch ``stereo_perception`` alone: the target in both images, triangulated.
+
+``ros2 launch stereo_perception stereo_perception.launch.py``
+
+The node gets its parameter file (installed from the repository's
+``config/stereo_perception.yaml``).
+Arguments:
+
+* ``params_file``: another parameter file;
+* ``namespace``, ``log_level``;
+* ``respawn`` (``false``): restart the node when it dies.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+
+def generate_launch_description():
+    """The launch description: one ``stereo_perception`` node."""
+    share = get_package_share_directory('stereo_perception')
+    return LaunchDescription([
+        DeclareLaunchArgument(
+            'params_file', default_value=os.path.join(share, 'config', 'stereo_perception.yaml'),
+            description='parameter file of the node'),
+        DeclareLaunchArgument('namespace', default_value='', description='ROS namespace'),
+        DeclareLaunchArgument('log_level', default_value='info',
+                              description='debug, info, warn, error or fatal'),
+        DeclareLaunchArgument('respawn', default_value='false',
+                              description='restart the node when it dies'),
+        Node(
+            package='stereo_perception', executable='stereo_perception', name='stereo_perception',
+            namespace=LaunchConfiguration('namespace'),
+            parameters=[LaunchConfiguration('params_file')],
+            arguments=['--ros-args', '--log-level', LaunchConfiguration('log_level')],
+            respawn=LaunchConfiguration('respawn'), respawn_delay=1.0,
+            output='screen', emulate_tty=True),
+    ])
