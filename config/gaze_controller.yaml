@@ -1,3 +1,40 @@
+# gaze_controller: desired eye / head / base pose per target point and the commands realising
+# it. Units in brackets; the node refuses values outside the ranges of each parameter's
+# description (`ros2 param describe`). mode, strategy, eye_policy and the thresholds can be
+# changed at run time.
 gaze_controller:
   ros__parameters:
     use_sim_time: true
+    mode: track                      # track | approach | idle
+    strategy: hierarchy              # hierarchy (paper 002) | virtual_mechanism (paper 001)
+    eye_policy: symmetric            # symmetric (optimal observation pose) | verge
+    base_frame: base_link            # frame of target/point (read only)
+    status_rate: 10.0                # [Hz] loss check and status while no target arrives
+    # Strategy independent.
+    target_timeout: 0.5              # [s] no target point: base stops, head holds
+    approach_distance: 0.6           # [m] approach stops with the target this far ahead
+    actuation_lead: 0.05             # [s] commands solved for the target this long after now
+    velocity_window: 0.3             # [s] target velocity fit
+    velocity_deadband: 0.03          # [m/s] slower targets count as still
+    max_target_speed: 2.0            # [m/s] velocity estimate clamp
+    jump_distance: 0.15              # [m] a point this far from its prediction restarts the fit
+    single_camera_delay: 0.1         # [s] pixels of one camera steer the eyes after this
+    single_camera_gain: 0.8          # [-] look-and-move fraction per pixel
+    max_stamp_age: 1.0               # [s] older points / pixels / joint states are dropped
+    max_stamp_future: 0.1            # [s] points / pixels / joint states further ahead dropped
+    # Strategy hierarchy (paper 002, gaze_math.md A). Each working limit must not exceed its
+    # trigger (refused at start-up and at run time: the head would turn away from the target).
+    hierarchy:
+      gamma_p_max: 0.5235987755982988          # [rad] 30 deg head-to-target pan trigger
+      gamma_t_max: 0.3490658503988659          # [rad] 20 deg head-to-target tilt trigger
+      eye_pan_working_limit: 0.4363323129985824   # [rad] 25 deg
+      eye_tilt_working_limit: 0.2617993877991494  # [rad] 15 deg
+      level_hysteresis: 0.05235987755982988    # [rad] 3 deg
+      head_pan_max: 0.5235987755982988         # [rad] 30 deg (neck pan range)
+      head_tilt_max: 0.5235987755982988        # [rad] 30 deg (neck tilt range)
+      base_turn_gate: 0.008726646259971648     # [rad] 0.5 deg: base turns only at the pan limit
+      base_deadband: 0.008726646259971648      # [rad] 0.5 deg excess before the base starts
+      face_tolerance: 0.017453292519943295     # [rad] 1 deg: approach drives once facing
+      approach_max_yaw: 0.3490658503988659     # [rad] 20 deg per goal while turning (0: none)
+      approach_stop_tolerance: 0.01            # [m]
+      eye_head_lead: 0.05                      # [s] eyes solved for the neck this far ahead

@@ -1,0 +1,554 @@
+"""The gaze controller's cycle, independent of the strategy and of ROS (no rclpy).
+
+:class:`GazeController` turns inputs (joint states, 3D target points, single-camera pixels,
+the clock) into :class:`CycleOutput` commands. Around the strategy's geometry it handles:
+
+* latency: a target point is stamped with its images' instant ``t``; by the time commands act
+  (``now + actuation_lead``) the target and the base have moved. The base's motion is known
+  from the wheels in ``joint_states`` (odometry integrated here); the target's velocity is
+  estimated in that odometry frame over ``velocity_window``. The strategy receives the target
+  predicted in base_link at the instant its commands act; base goals are re-expressed relative
+  to base_link at the target's stamp (``base_driver/goal`` semantics), so resending every cycle
+  never counts motion twice;
+* mode (``track``, ``approach``, ``idle``) and strategy switches without a jump (the new
+  strategy starts from the measured pose);
+* target loss: after ``target_timeout`` without a point the base stops (zero goal) and the
+  head holds where it is; a new point resumes tracking;
+* one camera only: while points are missing but one camera still reports the target's pixel,
+  both eyes turn together (conjugately) toward it by look-and-move from the joint angles at
+  that image's instant (``gaze_math.md`` D), until both cameras see it again;
+* clamping every command to the joint ranges (reported), and the status values.
+
+Times are seconds of the node clock; angles rad; lengths m.
+"""
+
+from dataclasses import dataclass, field
+import math
+
+import numpy as np
+
+from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS, WHEEL_JOINTS
+from head_kinematics.joint_buffer import JointBuffer
+
+from .geometry import HeadGeometry
+from .strategy import BaseState, make_strategy, ParameterSpec
+
+__all__ = [
+    'MODES',
+    'CONTROLLER_PARAMETERS',
+    'ControllerConfig',
+    'BaseOdometry',
+    'TargetPredictor',
+    'CycleOutput',
+    'GazeController',
+]
+
+MODES = ('track', 'approach', 'idle')
+
+#: Strategy-independent parameters of the controller (the node declares them).
+CONTROLLER_PARAMETERS = (
+    ParameterSpec('target_timeout', 0.5, 'time without a target point after which the base '
+                  'stops and the head holds', 's', 0.05, 10.0),
+    ParameterSpec('approach_distance', 0.6, 'approach: forward distance of the target at '
+                  'which the robot stops (paper 002: D_T = 0.6 m)', 'm', 0.1, 5.0),
+    ParameterSpec('actuation_lead', 0.05, 'commands are solved for the target predicted this '
+                  "long after now (the steppers' and the base's reaction time)", 's',
+                  0.0, 0.5),
+    ParameterSpec('velocity_window', 0.3, 'time span of target points the velocity estimate '
+                  'is fitted over', 's', 0.05, 2.0),
+    ParameterSpec('velocity_deadband', 0.03, 'target speeds below this count as zero (a still '
+                  'target is not predicted from measurement noise)', 'm/s', 0.0, 1.0),
+    ParameterSpec('max_target_speed', 2.0, 'the target velocity estimate is clamped to this '
+                  'speed', 'm/s', 0.0, 20.0),
+    ParameterSpec('jump_distance', 0.15, 'a point this far from its prediction is a jump: '
+                  'the velocity estimate restarts', 'm', 0.01, 10.0),
+    ParameterSpec('single_camera_delay', 0.1, 'a pixel from one camera steers the eyes only '
+                  "when neither a target point nor the other camera's pixel arrived for this "
+                  'long', 's', 0.0, 5.0),
+    ParameterSpec('single_camera_gain', 0.8, 'fraction of the pixel offset one look-and-move '
+                  'step of the eyes corrects (1: all at once)', '', 0.05, 1.0),
+    ParameterSpec('max_stamp_age', 1.0, 'target points and pixels older than this (node '
+                  'clock) are dropped', 's', 0.01, 10.0),
+    ParameterSpec('max_stamp_future', 0.1, 'target points and pixels stamped further ahead of '
+                  'the node clock are dropped', 's', 0.0, 10.0),
+)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Validated values of :data:`CONTROLLER_PARAMETERS` (see their descriptions)."""
+
+    target_timeout: float = 0.5
+    approach_distance: float = 0.6
+    actuation_lead: float = 0.05
+    velocity_window: float = 0.3
+    velocity_deadband: float = 0.03
+    max_target_speed: float = 2.0
+    jump_distance: float = 0.15
+    single_camera_delay: float = 0.1
+    single_camera_gain: float = 0.8
+    max_stamp_age: float = 1.0
+    max_stamp_future: float = 0.1
+
+    @classmethod
+    def from_params(cls, params):
+        """Build from a ``{name: value}`` dict (missing names take the defaults)."""
+        names = {spec.name for spec in CONTROLLER_PARAMETERS}
+        return cls(**{k: float(v) for k, v in params.items() if k in names})
+
+
+# -- odometry ----------------------------------------------------------------------------------
+
+class BaseOdometry:
+    """The base pose (x, y, yaw) in an odometry frame, integrated from wheel angles (rad).
+
+    Poses are kept over ``duration`` s so that a stamped measurement can be put where the base
+    was at its stamp. A wheel jump (a simulator reset or an encoder fault) restarts the frame.
+    """
+
+    def __init__(self, wheel_radius, wheel_separation, max_wheel_step=2.0, duration=3.0):
+        self.r = float(wheel_radius)
+        self.d = float(wheel_separation)
+        self.max_wheel_step = float(max_wheel_step)
+        self.buffer = JointBuffer(('x', 'y', 'yaw'), duration=duration, max_extrapolation=0.0)
+        self.pose = (0.0, 0.0, 0.0)
+        self.twist = (0.0, 0.0)
+        self.stamp = None
+        self._wheels = None
+
+    def reset(self):
+        """Forget the history; the next reading starts a new frame at the origin."""
+        self.buffer.clear()
+        self.pose = (0.0, 0.0, 0.0)
+        self.twist = (0.0, 0.0)
+        self.stamp = None
+        self._wheels = None
+
+    def update(self, stamp, left, right, rate_left=math.nan, rate_right=math.nan):
+        """Integrate a wheel reading (angles rad, rates rad/s) measured at ``stamp`` (s)."""
+        if self._wheels is not None and stamp <= self.stamp:
+            if stamp < self.stamp - 1.0:
+                self.reset()  # the clock went back: a restart
+            else:
+                return
+        if self._wheels is not None:
+            dl, dr = left - self._wheels[0], right - self._wheels[1]
+            if max(abs(dl), abs(dr)) > self.max_wheel_step:
+                self.reset()
+        if self._wheels is None:
+            self._wheels = (left, right)
+            self.stamp = stamp
+            self.buffer.add(stamp, self.pose)
+            return
+        dl, dr = left - self._wheels[0], right - self._wheels[1]
+        ds = 0.5 * self.r * (dl + dr)
+        dyaw = self.r * (dr - dl) / self.d
+        x, y, yaw = self.pose
+        mid = yaw + 0.5 * dyaw
+        self.pose = (x + ds * math.cos(mid), y + ds * math.sin(mid), yaw + dyaw)
+        dt = stamp - self.stamp
+        if math.isfinite(rate_left) and math.isfinite(rate_right):
+            self.twist = (0.5 * self.r * (rate_left + rate_right),
+                          self.r * (rate_right - rate_left) / self.d)
+        elif dt > 0.0:
+            self.twist = (ds / dt, dyaw / dt)
+        self._wheels = (left, right)
+        self.stamp = stamp
+        self.buffer.add(stamp, self.pose)
+
+    def pose_at(self, stamp):
+        """Pose (x, y, yaw) at ``stamp`` (s): interpolated, or predicted past the newest."""
+        if self.stamp is None:
+            return (0.0, 0.0, 0.0)
+        if stamp >= self.stamp:
+            return self.predict(stamp)
+        found = self.buffer.lookup(stamp)
+        if not found.ok:
+            return tuple(self.buffer.latest()[1]) if found.reason != 'too_old' else tuple(
+                self.buffer.lookup(self.buffer.oldest).positions)
+        return tuple(float(v) for v in found.positions)
+
+    def predict(self, stamp):
+        """Pose at a later ``stamp`` (s), continuing the measured twist (a short arc)."""
+        if self.stamp is None:
+            return (0.0, 0.0, 0.0)
+        dt = max(0.0, stamp - self.stamp)
+        v, w = self.twist
+        x, y, yaw = self.pose
+        mid = yaw + 0.5 * w * dt
+        return (x + v * dt * math.cos(mid), y + v * dt * math.sin(mid), yaw + w * dt)
+
+
+def to_frame(pose, point):
+    """A point given in the odometry frame, expressed in the base frame at ``pose`` (x, y, yaw)."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = point[0] - x, point[1] - y
+    return np.array([c * dx + s * dy, -s * dx + c * dy, point[2]])
+
+
+def from_frame(pose, point):
+    """A point given in the base frame at ``pose`` (x, y, yaw), expressed in odometry."""
+    x, y, yaw = pose
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([x + c * point[0] - s * point[1], y + s * point[0] + c * point[1],
+                     point[2]])
+
+
+# -- target prediction -------------------------------------------------------------------------
+
+class TargetPredictor:
+    """Velocity of the target (odometry frame) by a least-squares line over recent points."""
+
+    def __init__(self, window=0.3, deadband=0.03, max_speed=2.0, jump=0.15):
+        self.window = float(window)
+        self.deadband = float(deadband)
+        self.max_speed = float(max_speed)
+        self.jump = float(jump)
+        self.samples = []
+        self.velocity = np.zeros(3)
+
+    def reset(self):
+        """Forget every point."""
+        self.samples = []
+        self.velocity = np.zeros(3)
+
+    def update(self, stamp, point):
+        """Add a point (3,) (m, odometry frame) seen at ``stamp`` (s); returns the velocity."""
+        point = np.asarray(point, dtype=float)
+        if self.samples:
+            t_last = self.samples[-1][0]
+            if stamp <= t_last - 1.0:
+                self.reset()
+            elif np.linalg.norm(self.predict(stamp) - point) > self.jump:
+                self.reset()
+        self.samples.append((stamp, point))
+        self.samples = [(t, p) for t, p in self.samples if t >= stamp - self.window]
+        self.velocity = self._fit()
+        return self.velocity
+
+    def _fit(self):
+        if len(self.samples) < 3:
+            return np.zeros(3)
+        t = np.array([s[0] for s in self.samples])
+        P = np.array([s[1] for s in self.samples])
+        t = t - t.mean()
+        denom = float(t @ t)
+        if denom <= 1e-9:
+            return np.zeros(3)
+        v = (t @ (P - P.mean(axis=0))) / denom
+        speed = float(np.linalg.norm(v))
+        if speed < self.deadband:
+            return np.zeros(3)
+        if speed > self.max_speed:
+            v *= self.max_speed / speed
+        return v
+
+    def predict(self, stamp):
+        """The target (3,) at ``stamp`` (s) from the newest point and the velocity."""
+        t_last, p_last = self.samples[-1]
+        return p_last + self.velocity * (stamp - t_last)
+
+
+# -- outputs -----------------------------------------------------------------------------------
+
+@dataclass
+class CycleOutput:
+    """What one cycle commands. None fields publish nothing.
+
+    ``head``: six head joint positions (rad, HEAD_JOINTS order) inside the joint ranges;
+    ``goal``: (stamp s, yaw rad, forward m) for ``base_driver/goal`` (zero yaw and forward:
+    stop); ``desired``: {name: value} of ``gaze/desired_pose`` (six head joints, ``base_yaw``,
+    ``base_forward``); ``status``: {key: value} for ``gaze/status``; ``warnings``: texts to log.
+    """
+
+    head: np.ndarray = None
+    goal: tuple = None
+    desired: dict = None
+    status: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+
+
+class GazeController:
+    """One gaze cycle per target point (see the module docstring).
+
+    Parameters
+    ----------
+    model : HeadModel
+    params : dict
+        Every node parameter by name (``mode``, ``strategy``, ``eye_policy``, the controller's
+        and the strategies' parameters).
+    """
+
+    def __init__(self, model, params):
+        self.model = model
+        self.geom = HeadGeometry(model)
+        base = model.description.base
+        self.params = dict(params)
+        self.cfg = ControllerConfig.from_params(self.params)
+        self.mode = str(self.params.get('mode', 'track'))
+        if self.mode not in MODES:
+            raise ValueError(f"parameter 'mode': {self.mode!r} not one of {list(MODES)}")
+        self.strategy_name = str(self.params.get('strategy', 'hierarchy'))
+        self.strategy = make_strategy(self.strategy_name, model, self.params)
+        self.joints = JointBuffer(ALL_JOINTS, duration=3.0, max_extrapolation=0.1)
+        self.odometry = BaseOdometry(base.wheel_radius, base.wheel_separation,
+                                     max_wheel_step=2.0 * base.wheel_max_velocity * 0.5)
+        self.predictor = TargetPredictor(self.cfg.velocity_window, self.cfg.velocity_deadband,
+                                         self.cfg.max_target_speed, self.cfg.jump_distance)
+        self.last_point_stamp = None     # stamp of the newest target point
+        self.last_point_time = None      # node clock when it arrived
+        self.last_pixel_stamp = {}       # side -> stamp of that camera's newest pixel
+        self.last_cycle_stamp = None
+        self.lost = True
+        self.level = 'idle' if self.mode == 'idle' else 'lost'
+        self.last_head = None
+        self.last_errors = (math.nan, math.nan, math.nan)
+        self._heading_lock = None
+        self._needs_reset = True
+
+    # -- configuration -----------------------------------------------------------------------
+
+    def measured_head(self):
+        """Newest measured head joints (6,) (rad), or None before the first joint state."""
+        latest = self.joints.latest()
+        return None if latest is None else latest[1][:6].copy()
+
+    def set_mode(self, mode, now):
+        """Switch mode; leaving for ``idle`` stops the base and holds the head."""
+        if mode not in MODES:
+            raise ValueError(f'mode {mode!r} not one of {list(MODES)}')
+        if mode == self.mode:
+            return None
+        self.mode = mode
+        self._needs_reset = True
+        self._heading_lock = None
+        if mode == 'idle':
+            self.level = 'idle'
+            return self._hold(now, 'mode idle')
+        return None
+
+    def set_params(self, params):
+        """Apply changed parameters: rebuilds the strategy (``ValueError`` if refused)."""
+        merged = dict(self.params)
+        merged.update(params)
+        name = str(merged.get('strategy', 'hierarchy'))
+        strategy = make_strategy(name, self.model, merged)
+        cfg = ControllerConfig.from_params(merged)
+        self.params, self.cfg, self.strategy, self.strategy_name = merged, cfg, strategy, name
+        self.predictor = TargetPredictor(cfg.velocity_window, cfg.velocity_deadband,
+                                         cfg.max_target_speed, cfg.jump_distance)
+        self._needs_reset = True
+
+    # -- inputs ------------------------------------------------------------------------------
+
+    def on_joint_state(self, stamp, joints):
+        """A joint reading ``{name: (position, velocity)}`` at ``stamp`` (s); all 8 joints."""
+        self.joints.add(stamp, joints)
+        (wl, vl), (wr, vr) = joints[WHEEL_JOINTS[0]], joints[WHEEL_JOINTS[1]]
+        self.odometry.update(stamp, wl, wr, vl, vr)
+
+    def stamp_problem(self, stamp, now):
+        """Why a stamp (s) is unusable at node time ``now`` (s), or None."""
+        if stamp <= 0.0:
+            return 'zero stamp'
+        if stamp > now + self.cfg.max_stamp_future:
+            return f'stamp {stamp - now:.3f} s in the future'
+        if stamp < now - self.cfg.max_stamp_age:
+            return f'stamp {now - stamp:.3f} s old'
+        return None
+
+    def on_target(self, stamp, point_base, now):
+        """A target point (3,) in base_link (m) seen at ``stamp``: one gaze cycle.
+
+        Returns a :class:`CycleOutput`, or ``(None, reason)`` when the point is dropped.
+        """
+        point_base = np.asarray(point_base, dtype=float)
+        if point_base.shape != (3,) or not np.all(np.isfinite(point_base)):
+            return None, 'non-finite or malformed point'
+        problem = self.stamp_problem(stamp, now)
+        if problem:
+            return None, problem
+        q = self.measured_head()
+        if q is None:
+            return None, 'no joint_states yet'
+        if self.last_point_stamp is not None and stamp <= self.last_point_stamp:
+            if stamp < self.last_point_stamp - 1.0:
+                self.last_point_stamp = None  # the clock went back: a restart
+                self.predictor.reset()
+            else:
+                return None, 'stamp not newer than the previous point'
+        pose_t = self.odometry.pose_at(stamp)
+        p_odom = from_frame(pose_t, point_base)
+        self.predictor.update(stamp, p_odom)
+        t_exec = now + self.cfg.actuation_lead
+        pose_exec = self.odometry.predict(t_exec)
+        target_exec = to_frame(pose_exec, self.predictor.predict(t_exec))
+        resumed = self.lost
+        self.lost = False
+        self.last_point_time = now
+        dt = 0.0 if self.last_point_stamp is None else stamp - self.last_point_stamp
+        self.last_point_stamp = stamp
+        if self.mode == 'idle':
+            self.level = 'idle'
+            return CycleOutput(status=self._status(now, stamp, point_base, q))
+        if self._needs_reset or resumed:
+            self.strategy.reset(q)
+            self._needs_reset = False
+            self._heading_lock = None
+            dt = 0.0
+        v, w = self.odometry.twist
+        cmd = self.strategy.solve(target_exec, q, BaseState(self.mode, w, v), dt, stamp)
+        out = CycleOutput()
+        head = np.asarray(cmd.head, dtype=float)
+        if head.shape != (6,) or not np.all(np.isfinite(head)):
+            self._needs_reset = True
+            return None, f'strategy {self.strategy_name!r} returned an invalid head command'
+        clamped = self.model.clamp(head)
+        if np.any(np.abs(clamped - head) > 1e-9):
+            names = [n for n, a, b in zip(HEAD_JOINTS, head, clamped) if abs(a - b) > 1e-9]
+            out.warnings.append(f'head command clamped to the joint ranges: {names}')
+        out.head = clamped
+        out.goal = self._goal(stamp, pose_t, pose_exec, cmd.base_yaw, cmd.base_forward)
+        self.level = cmd.level
+        self.last_head = clamped
+        out.desired = dict(zip(HEAD_JOINTS, clamped))
+        out.desired['base_yaw'] = float(cmd.base_yaw)
+        out.desired['base_forward'] = float(cmd.base_forward)
+        out.status = self._status(now, stamp, point_base, q, cmd)
+        self.last_cycle_stamp = stamp
+        return out
+
+    def _goal(self, stamp, pose_t, pose_exec, yaw, forward):
+        """(stamp, yaw, forward) relative to base_link at ``stamp`` for the command's motion."""
+        if yaw == 0.0 and forward == 0.0:
+            self._heading_lock = None
+            return (stamp, 0.0, 0.0)
+        x0, y0, yaw0 = pose_t
+        x1, y1, yaw1 = pose_exec
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        ahead = c * (x1 - x0) + s * (y1 - y0)
+        goal_yaw = (yaw1 - yaw0) + yaw
+        goal_forward = ahead + forward if forward != 0.0 else 0.0
+        if forward != 0.0:
+            # While driving keep one heading in the odometry frame: a heading that wobbles
+            # with the measurement would make the base brake and turn again.
+            if self._heading_lock is None:
+                self._heading_lock = yaw0 + goal_yaw
+            goal_yaw = self._heading_lock - yaw0
+        else:
+            self._heading_lock = None
+        return (stamp, goal_yaw, goal_forward)
+
+    def on_pixel(self, side, stamp, u, v, now):
+        """A target pixel (u, v) (px) of one camera at ``stamp``: look-and-move of both eyes.
+
+        Acts only while target points are missing (``single_camera_delay``); returns a
+        :class:`CycleOutput` when the eyes are commanded, None when the pixel is not needed,
+        or ``(None, reason)`` when it is dropped.
+        """
+        if side not in ('left', 'right'):
+            return None, f'unknown camera {side!r}'
+        if not (math.isfinite(u) and math.isfinite(v)):
+            return None, 'non-finite pixel'
+        w, h = self.geom.size[side]
+        if not (-0.5 <= u <= w - 0.5 and -0.5 <= v <= h - 0.5):
+            return None, f'pixel ({u:.1f}, {v:.1f}) outside the {w} x {h} image'
+        problem = self.stamp_problem(stamp, now)
+        if problem:
+            return None, problem
+        other = 'right' if side == 'left' else 'left'
+        self.last_pixel_stamp[side] = max(stamp, self.last_pixel_stamp.get(side, -math.inf))
+        if self.mode == 'idle':
+            return None
+        # Only one camera sees the target: no point and no pixel of the other camera for a
+        # while (a frame the perception skipped has no pixel from either camera).
+        delay = self.cfg.single_camera_delay
+        if (self.last_point_stamp is not None and stamp - self.last_point_stamp < delay
+                or stamp - self.last_pixel_stamp.get(other, -math.inf) < delay):
+            return None
+        found = self.joints.lookup(stamp)
+        if not found.ok:
+            return None, f"no joint angles at the pixel's stamp: {found.message}"
+        q_t = found.positions[:6]
+        q_now = self.measured_head()
+        (fx, fy), (ox, oy) = self.geom.f[side], self.geom.offset[side]
+        cx = 0.5 * (w - 1) + ox
+        cy = 0.5 * (h - 1) + oy
+        gain = self.cfg.single_camera_gain
+        # Paper angles: pan positive right (u grows), tilt positive down (v grows).
+        d_pan = gain * math.atan2(u - cx, fx)
+        d_tilt = gain * math.atan2(v - cy, fy)
+        hp, ht, lp, lt, rp, rt = self.geom.paper_from_joints(q_t)
+        nhp, nht, *_ = self.geom.paper_from_joints(q_now)
+        q_cmd = self.geom.joints_from_paper(nhp, nht, lp + d_pan, lt + d_tilt, rp + d_pan,
+                                            rt + d_tilt)
+        out = CycleOutput()
+        out.head = self.model.clamp(q_cmd)
+        self.last_head = out.head
+        self.level = 'eyes'
+        out.desired = dict(zip(HEAD_JOINTS, out.head))
+        out.desired['base_yaw'] = 0.0
+        out.desired['base_forward'] = 0.0
+        if self.lost:
+            out.goal = (stamp, 0.0, 0.0)
+        self._needs_reset = True
+        err = (abs(u - cx), abs(v - cy), math.hypot(d_pan, d_tilt) / gain)
+        self.last_errors = err
+        out.status = self.base_status(now)
+        out.status.update({'single_camera': side, 'error_u_px': err[0], 'error_v_px': err[1],
+                           'error_rad': err[2]})
+        return out
+
+    def check_timeout(self, now):
+        """Called periodically: after ``target_timeout`` the base stops and the head holds."""
+        if self.lost or self.mode == 'idle':
+            return None
+        if self.last_point_time is None or now - self.last_point_time < self.cfg.target_timeout:
+            return None
+        self.lost = True
+        self.level = 'lost'
+        self._needs_reset = True
+        return self._hold(now, 'target lost')
+
+    def _hold(self, now, why):
+        out = CycleOutput(status=self.base_status(now))
+        q = self.measured_head()
+        if q is not None:
+            out.head = self.model.clamp(q)
+            self.last_head = out.head
+        stamp = self.odometry.stamp if self.odometry.stamp is not None else now
+        out.goal = (stamp, 0.0, 0.0)
+        self._heading_lock = None
+        out.warnings.append(f'{why}: base stopped, head holding')
+        return out
+
+    # -- status ------------------------------------------------------------------------------
+
+    def target_age(self, now):
+        """Seconds since the newest target point's stamp (inf before the first)."""
+        return math.inf if self.last_point_stamp is None else now - self.last_point_stamp
+
+    def base_status(self, now):
+        """Status values that do not need a target: mode, strategy, level, target age."""
+        return {'mode': self.mode, 'strategy': self.strategy_name,
+                'eye_policy': str(self.params.get('eye_policy', 'symmetric')),
+                'level': self.level, 'target_age': self.target_age(now),
+                'target_lost': float(self.lost)}
+
+    def _status(self, now, stamp, point_base, q, cmd=None):
+        """Errors of the target as the cameras see it now (model), and the command's state."""
+        status = self.base_status(now)
+        (dul, dvl), (dur, dvr) = self.geom.offsets_from_joints(q, point_base)
+        if str(self.params.get('eye_policy', 'symmetric')) == 'symmetric':
+            eu, ev = abs(dul + dur) / 2.0, abs(dvl + dvr) / 2.0
+        else:
+            eu, ev = max(abs(dul), abs(dur)), max(abs(dvl), abs(dvr))
+        status['error_u_px'] = eu
+        status['error_v_px'] = ev
+        if cmd is not None:
+            status['error_rad'] = float(np.max(np.abs(np.asarray(cmd.head) - q)))
+            for key, value in cmd.diagnostics.items():
+                status[key] = value
+        self.last_errors = (eu, ev, status.get('error_rad', math.nan))
+        return status

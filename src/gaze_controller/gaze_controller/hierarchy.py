@@ -1,0 +1,444 @@
+"""Paper 002's minimal-resource hierarchy: eyes, then head, then base (``gaze_math.md`` A.2-A.7).
+
+For each target the eyes alone act while they can hold the target in their desired pose
+(``eye_pose``) within their working limits and the head-to-target angles stay inside the
+triggers. Otherwise the head turns just enough that the limiting eye sits at its working limit
+(closed form A.4: A cos D + B sin D = C); beyond the head's range the base rotates by the
+excess (A.5). Tilt works the same way with no base compensation. In-situ tracking never
+translates the base. ``approach`` mode turns base and head to face the target, then drives
+straight and stops ``approach_distance`` short of it (A.7).
+
+Hysteresis: a level, once engaged (the trigger fired), keeps following the target with the
+limiting eye at its working limit and disengages only when that eye's angle to the target has
+fallen ``level_hysteresis`` below the working limit, i.e. when the target clearly came back.
+The trigger (gamma_max) lies above the working limit, so a level never toggles on sensor noise.
+
+A working limit above its trigger is refused (``ValueError``): the head would then put the
+limiting eye at an angle larger than the one that fired the trigger, i.e. turn away from the
+target (the A.4 note), and the levels would chatter.
+
+Angles in this module are paper angles (camera style, pan positive right, tilt positive down);
+``HeadGeometry`` converts to URDF joints. Pure Python/numpy, no rclpy.
+"""
+
+import math
+
+from .eye_pose import EYE_POLICIES, eye_pose
+from .geometry import HeadGeometry
+from .strategy import GazeCommand, GazeStrategy, ParameterSpec, register_strategy
+
+__all__ = [
+    'solve_a_cos_b_sin',
+    'head_pan_for_eye_limit',
+    'head_tilt_for_eye_limit',
+    'pan_limit_residual',
+    'tilt_limit_residual',
+    'HierarchyParams',
+    'HierarchyStrategy',
+]
+
+_DEG = math.pi / 180.0
+
+
+def _wrap(a):
+    return math.atan2(math.sin(a), math.cos(a))
+
+
+def solve_a_cos_b_sin(A, B, C):
+    """Roots D (rad) of A cos D + B sin D = C as ``[(D, residual), ...]``.
+
+    D = atan2(B, A) +/- acos(C / sqrt(A^2 + B^2)). When |C| exceeds sqrt(A^2 + B^2) no exact
+    root exists and the single angle of smallest residual is returned.
+    """
+    R = math.hypot(A, B)
+    if R == 0.0:
+        return []
+    base = math.atan2(B, A)
+    ratio = C / R
+    if abs(ratio) >= 1.0:
+        roots = [base if ratio > 0.0 else base + math.pi]
+    else:
+        delta = math.acos(ratio)
+        roots = [base + delta, base - delta]
+    return [(_wrap(d), abs(A * math.cos(d) + B * math.sin(d) - C)) for d in roots]
+
+
+def pan_limit_residual(p_robot, head_pan, head_tilt, module, tan_limit):
+    """x_e - tan_limit * z_e (m) of the target seen from an eye module, head at paper angles."""
+    h = HeadGeometry.head_from_robot(p_robot, head_pan, head_tilt)
+    return (h[0] - module[0]) - tan_limit * (h[2] - module[2])
+
+
+def tilt_limit_residual(p_robot, head_pan, head_tilt, module, tan_limit):
+    """y_e - tan_limit * z_e (m) of the target seen from an eye module, head at paper angles."""
+    h = HeadGeometry.head_from_robot(p_robot, head_pan, head_tilt)
+    return (h[1] - module[1]) - tan_limit * (h[2] - module[2])
+
+
+def head_pan_for_eye_limit(p_robot, head_tilt, module, tan_limit):
+    """Absolute head pans (paper, rad) putting the target at x_e / z_e = tan_limit for a module.
+
+    ``p_robot`` is the target in the robot frame R (camera style, m), ``module`` the limiting
+    eye module's centre in the head frame (m) and ``head_tilt`` the head tilt that will hold.
+    With Q = R_p(a)^T p and the head frame R_t(b)^T Q, the condition reads
+    A cos a + B sin a = C with A = x - t cos(b) z, B = -(z + t cos(b) x),
+    C = m_x + t sin(b) y - t m_z: A.4 (there with b = 0, m_z = 0, m_x = -/+ d_x).
+    Returns ``[(pan, residual), ...]`` for both roots.
+    """
+    x, y, z = p_robot
+    t = tan_limit
+    cb, sb = math.cos(head_tilt), math.sin(head_tilt)
+    return solve_a_cos_b_sin(x - t * cb * z, -(z + t * cb * x),
+                             module[0] + t * sb * y - t * module[2])
+
+
+def head_tilt_for_eye_limit(p_pan, module, tan_limit):
+    """Absolute head tilts (paper, rad) putting the target at y_e / z_e = tan_limit for a module.
+
+    ``p_pan`` is the target in the neck-pan frame (the robot frame turned by the head pan,
+    camera style, m). A.5: A = y - t z, B = -(z + t y), C = m_y - t m_z (m_y = y_E).
+    Returns ``[(tilt, residual), ...]`` for both roots.
+    """
+    _, y, z = p_pan
+    t = tan_limit
+    return solve_a_cos_b_sin(y - t * z, -(z + t * y), module[1] - t * module[2])
+
+
+class HierarchyParams:
+    """Validated parameters of the hierarchy (angles rad, distances m); see ``PARAMETERS``."""
+
+    def __init__(self, params, geom):
+        g = {spec.name: spec.default for spec in HierarchyStrategy.PARAMETERS}
+        g.update({k: v for k, v in params.items() if k in g})
+        p = 'hierarchy.'
+        self.gamma_p_max = float(g[p + 'gamma_p_max'])
+        self.gamma_t_max = float(g[p + 'gamma_t_max'])
+        self.eye_pan_limit = float(g[p + 'eye_pan_working_limit'])
+        self.eye_tilt_limit = float(g[p + 'eye_tilt_working_limit'])
+        self.hysteresis = float(g[p + 'level_hysteresis'])
+        self.head_pan_max = float(g[p + 'head_pan_max'])
+        self.head_tilt_max = float(g[p + 'head_tilt_max'])
+        self.base_turn_gate = float(g[p + 'base_turn_gate'])
+        self.base_deadband = float(g[p + 'base_deadband'])
+        self.face_tolerance = float(g[p + 'face_tolerance'])
+        self.approach_max_yaw = float(g[p + 'approach_max_yaw'])
+        self.stop_tolerance = float(g[p + 'approach_stop_tolerance'])
+        self.eye_head_lead = float(g[p + 'eye_head_lead'])
+        self.eye_policy = str(params.get('eye_policy', 'symmetric'))
+        self.approach_distance = float(params.get('approach_distance', 0.6))
+        if self.eye_policy not in EYE_POLICIES:
+            raise ValueError(f"parameter 'eye_policy': {self.eye_policy!r} not one of "
+                             f'{list(EYE_POLICIES)}')
+        if self.eye_pan_limit > self.gamma_p_max:
+            raise ValueError(
+                f"parameter '{p}eye_pan_working_limit' ({self.eye_pan_limit:.4f} rad) exceeds "
+                f"'{p}gamma_p_max' ({self.gamma_p_max:.4f} rad): the head would turn the "
+                'limiting eye past the angle that triggered it, away from the target')
+        if self.eye_tilt_limit > self.gamma_t_max:
+            raise ValueError(
+                f"parameter '{p}eye_tilt_working_limit' ({self.eye_tilt_limit:.4f} rad) "
+                f"exceeds '{p}gamma_t_max' ({self.gamma_t_max:.4f} rad): the head would turn "
+                'the limiting eye past the angle that triggered it, away from the target')
+        if self.hysteresis >= self.eye_pan_limit or self.hysteresis >= self.eye_tilt_limit:
+            raise ValueError(f"parameter '{p}level_hysteresis' ({self.hysteresis:.4f} rad) "
+                             'must be smaller than both eye working limits')
+        lo, hi = geom.eye_pan_range
+        if self.eye_pan_limit > min(-lo, hi):
+            raise ValueError(f"parameter '{p}eye_pan_working_limit' "
+                             f'({self.eye_pan_limit:.4f} rad) exceeds the eye pan range '
+                             f'[{lo:.4f}, {hi:.4f}] rad')
+        lo, hi = geom.eye_tilt_range
+        if self.eye_tilt_limit > min(-lo, hi):
+            raise ValueError(f"parameter '{p}eye_tilt_working_limit' "
+                             f'({self.eye_tilt_limit:.4f} rad) exceeds the eye tilt range '
+                             f'[{lo:.4f}, {hi:.4f}] rad')
+        lo, hi = geom.head_pan_range
+        if self.head_pan_max > min(-lo, hi):
+            raise ValueError(f"parameter '{p}head_pan_max' ({self.head_pan_max:.4f} rad) "
+                             f'exceeds the neck pan range [{lo:.4f}, {hi:.4f}] rad')
+        lo, hi = geom.head_tilt_range
+        if self.head_tilt_max > min(-lo, hi):
+            raise ValueError(f"parameter '{p}head_tilt_max' ({self.head_tilt_max:.4f} rad) "
+                             f'exceeds the neck tilt range [{lo:.4f}, {hi:.4f}] rad')
+
+
+def _spec(name, default, description, unit, lo, hi):
+    return ParameterSpec('hierarchy.' + name, default, description, unit, lo, hi)
+
+
+class HierarchyStrategy(GazeStrategy):
+    """Strategy ``hierarchy``: paper 002's eye -> head -> base desired pose (A.2-A.7)."""
+
+    PARAMETERS = (
+        _spec('gamma_p_max', 30.0 * _DEG, 'head-to-target pan angle (from the neck centre) '
+              'beyond which the head turns (paper 002: 30 deg); must be >= the eye pan working '
+              'limit', 'rad', 0.0, 1.5),
+        _spec('gamma_t_max', 20.0 * _DEG, 'head-to-target tilt angle beyond which the head '
+              'tilts; must be >= the eye tilt working limit', 'rad', 0.0, 1.5),
+        _spec('eye_pan_working_limit', 25.0 * _DEG, 'eye pan at which the head takes over: the '
+              'head turns so the limiting eye sits here (<= gamma_p_max, <= eye pan range)',
+              'rad', 0.01, 1.5),
+        _spec('eye_tilt_working_limit', 15.0 * _DEG, 'eye tilt at which the head takes over '
+              '(<= gamma_t_max, <= eye tilt range)', 'rad', 0.01, 1.5),
+        _spec('level_hysteresis', 3.0 * _DEG, 'an engaged level disengages only when the '
+              'limiting eye is this far inside its working limit (too small: chattering)',
+              'rad', 0.0, 0.5),
+        _spec('head_pan_max', 30.0 * _DEG, 'neck pan used by the hierarchy (A.5 '
+              'theta_hp_max), <= the joint range; the excess turns the base', 'rad', 0.0, 1.5),
+        _spec('head_tilt_max', 30.0 * _DEG, 'neck tilt used by the hierarchy, <= the joint '
+              'range (no base compensation)', 'rad', 0.0, 1.5),
+        _spec('base_turn_gate', 0.5 * _DEG, 'in track mode the base turns only while the '
+              'measured neck pan is within this of its limit', 'rad', 0.0, 0.2),
+        _spec('base_deadband', 0.5 * _DEG, 'excess head pan below which the base does not '
+              'start turning (it keeps turning down to zero once started)', 'rad', 0.0, 0.2),
+        _spec('face_tolerance', 1.0 * _DEG, 'approach: bearing of the target (and neck pan) '
+              'below which the robot counts as facing it and starts driving', 'rad',
+              0.001, 0.2),
+        _spec('approach_max_yaw', 20.0 * _DEG, 'approach: largest base rotation per goal, so '
+              'the base turns no faster than the eyes can follow (0: no limit)', 'rad',
+              0.0, 3.2),
+        _spec('approach_stop_tolerance', 0.01, 'approach: remaining distance below which the '
+              'robot counts as arrived and holds', 'm', 0.0, 0.2),
+        _spec('eye_head_lead', 0.05, 'the eyes are solved for the head pose this far ahead '
+              '(the neck moves at its max speed toward its command meanwhile)', 's', 0.0, 0.5),
+    )
+
+    def __init__(self, model, params):
+        super().__init__(model, params)
+        self.geom = HeadGeometry(model)
+        self.cfg = HierarchyParams(params, self.geom)
+        self._head = (0.0, 0.0)
+        self._pan_active = False
+        self._tilt_active = False
+        self._base_active = False
+        self._phase = 'turn'
+        self._mode = None
+        self._eye_ref = (0.0, 0.0)
+        self._neck_speed = (float(model.max_velocity[0]), float(model.max_velocity[1]))
+
+    def reset(self, q_measured):
+        """Hold the measured head (6,) (rad) as the current command; levels disengaged."""
+        hp, ht, lp, lt, rp, rt = self.geom.paper_from_joints(q_measured)
+        self._head = (hp, ht)
+        self._pan_active = self._tilt_active = self._base_active = False
+        self._phase = 'turn'
+        self._mode = None
+        self._eye_ref = (0.5 * (lp + rp), 0.5 * (lt + rt))
+
+    # -- pieces ------------------------------------------------------------------------------
+
+    def _eyes(self, p_head):
+        cfg = self.cfg
+        if cfg.eye_policy == 'symmetric':
+            return eye_pose('symmetric', self.geom, p_head, pan_ref=self._eye_ref[0],
+                            tilt_ref=self._eye_ref[1])
+        return eye_pose('verge', self.geom, p_head)
+
+    def _limiting_module(self, side):
+        """The eye module farther from the target's side (side +1: right, -1: left)."""
+        ml, mr = self.geom.module['left'], self.geom.module['right']
+        if side > 0:
+            return ml if ml[0] <= mr[0] else mr
+        return ml if ml[0] > mr[0] else mr
+
+    def _pan_toward(self, p_robot, head_pan, head_tilt, side):
+        """A.4 head pan (paper, rad) toward ``side``, or None if no root turns that way."""
+        module = self._limiting_module(side)
+        tan_limit = side * math.tan(self.cfg.eye_pan_limit)
+        best = None
+        for a, res in head_pan_for_eye_limit(p_robot, head_tilt, module, tan_limit):
+            if (a - head_pan) * side <= 0.0:
+                continue
+            h = HeadGeometry.head_from_robot(p_robot, a, head_tilt)
+            if h[2] - module[2] <= 0.0:
+                continue  # the eye would look away from the target
+            key = (res, abs(a - head_pan))
+            if best is None or key < best[0]:
+                best = (key, a)
+        return None if best is None else best[1]
+
+    def _tilt_toward(self, p_robot, head_pan, head_tilt, side):
+        """A.5 head tilt (paper, rad) toward ``side`` (+1 down, -1 up), or None."""
+        ml, mr = self.geom.module['left'], self.geom.module['right']
+        module = tuple(0.5 * (ml[i] + mr[i]) for i in range(3))
+        tan_limit = side * math.tan(self.cfg.eye_tilt_limit)
+        cp, sp = math.cos(head_pan), math.sin(head_pan)
+        x, y, z = p_robot
+        p_pan = (cp * x - sp * z, y, sp * x + cp * z)
+        best = None
+        for b, res in head_tilt_for_eye_limit(p_pan, module, tan_limit):
+            if (b - head_tilt) * side <= 0.0:
+                continue
+            h = HeadGeometry.head_from_robot(p_robot, head_pan, b)
+            if h[2] - module[2] <= 0.0:
+                continue
+            key = (res, abs(b - head_tilt))
+            if best is None or key < best[0]:
+                best = (key, b)
+        return None if best is None else best[1]
+
+    def _eye_angles_from_modules(self, p_head):
+        """Pan and tilt (rad) of the target seen from each module centre: the A.4/A.5 angles."""
+        out = []
+        for side in ('left', 'right'):
+            m = self.geom.module[side]
+            dx, dy, dz = p_head[0] - m[0], p_head[1] - m[1], p_head[2] - m[2]
+            out.append((math.atan2(dx, dz), math.atan2(dy, dz)))
+        return out
+
+    def _update_pan(self, p_robot, hp, ht, p_head, gamma_p, eye):
+        cfg = self.cfg
+        need = (abs(gamma_p) > cfg.gamma_p_max or eye.max_abs_pan > cfg.eye_pan_limit
+                or (not eye.ok and 'pan' in eye.reason))
+        if not self._pan_active and need:
+            self._pan_active = True
+        if not self._pan_active:
+            return hp
+        side = 1.0 if p_head[0] > 0.0 else -1.0
+        a = self._pan_toward(p_robot, hp, ht, side)
+        if a is not None:
+            return a
+        angles = self._eye_angles_from_modules(p_head)
+        limiting = max(abs(angles[0][0]), abs(angles[1][0]))
+        if limiting < cfg.eye_pan_limit - cfg.hysteresis and not need:
+            self._pan_active = False
+        return hp
+
+    def _update_tilt(self, p_robot, hp, ht, p_head, gamma_t, eye):
+        cfg = self.cfg
+        need = (abs(gamma_t) > cfg.gamma_t_max or eye.max_abs_tilt > cfg.eye_tilt_limit
+                or (not eye.ok and 'tilt' in eye.reason))
+        if not self._tilt_active and need:
+            self._tilt_active = True
+        if not self._tilt_active:
+            return ht
+        ml, mr = self.geom.module['left'], self.geom.module['right']
+        side = 1.0 if p_head[1] > 0.5 * (ml[1] + mr[1]) else -1.0
+        b = self._tilt_toward(p_robot, hp, ht, side)
+        if b is not None:
+            return b
+        angles = self._eye_angles_from_modules(p_head)
+        limiting = max(abs(angles[0][1]), abs(angles[1][1]))
+        if limiting < cfg.eye_tilt_limit - cfg.hysteresis and not need:
+            self._tilt_active = False
+        return ht
+
+    def _eye_head(self, hp_meas, ht_meas, hp_cmd, ht_cmd):
+        """The head pose the eyes are solved for: measured, moved toward the command."""
+        lead = self.cfg.eye_head_lead
+        vp, vt = self._neck_speed
+        dp = max(-vp * lead, min(vp * lead, hp_cmd - hp_meas))
+        dt = max(-vt * lead, min(vt * lead, ht_cmd - ht_meas))
+        return hp_meas + dp, ht_meas + dt
+
+    # -- solve -------------------------------------------------------------------------------
+
+    def solve(self, target_base, q_measured, base_state, dt, t):
+        """Desired pose for a base_link target (3,) (m); see ``GazeStrategy.solve``."""
+        geom, cfg = self.geom, self.cfg
+        hp_meas, ht_meas, *_ = geom.paper_from_joints(q_measured)
+        p_robot = geom.robot_from_base(target_base)
+        mode = base_state.mode
+        if mode != self._mode:
+            self._phase = 'turn'
+            self._base_active = False
+            self._mode = mode
+        if mode == 'approach' and self._phase != 'arrived':
+            return self._approach(p_robot, hp_meas, ht_meas, base_state)
+
+        hp, ht = self._head
+        p_head = geom.head_from_robot(p_robot, hp, ht)
+        gamma_p = math.atan2(p_head[0], p_head[2])
+        gamma_t = math.atan2(p_head[1], p_head[2])
+        eye = self._eyes(p_head)
+        hp_new = self._update_pan(p_robot, hp, ht, p_head, gamma_p, eye)
+        ht_new = self._update_tilt(p_robot, hp_new, ht, p_head, gamma_t, eye)
+        if self._pan_active and ht_new != ht:
+            # The head pan's closed form depends on the tilt: redo it with the new tilt.
+            side = 1.0 if p_head[0] > 0.0 else -1.0
+            a = self._pan_toward(p_robot, hp, ht_new, side)
+            hp_new = a if a is not None else hp_new
+
+        pan_lim, tilt_lim = cfg.head_pan_max, cfg.head_tilt_max
+        hp_cmd = max(-pan_lim, min(pan_lim, hp_new))
+        ht_cmd = max(-tilt_lim, min(tilt_lim, ht_new))
+        excess = hp_new - hp_cmd
+        base_yaw = 0.0
+        at_limit = abs(hp_meas - math.copysign(pan_lim, excess)) <= cfg.base_turn_gate
+        if mode == 'track' and excess != 0.0 and at_limit:
+            if self._base_active or abs(excess) > cfg.base_deadband:
+                self._base_active = True
+                # Paper pan is positive to the right; base yaw (REP-103) to the left.
+                base_yaw = -excess
+        else:
+            self._base_active = False
+        self._head = (hp_cmd, ht_cmd)
+        return self._command(p_robot, hp_meas, ht_meas, hp_cmd, ht_cmd, base_yaw, 0.0,
+                             eye_check=eye, gammas=(gamma_p, gamma_t))
+
+    def _command(self, p_robot, hp_meas, ht_meas, hp_cmd, ht_cmd, base_yaw, base_forward,
+                 eye_check=None, gammas=(math.nan, math.nan), phase=''):
+        geom = self.geom
+        hp_eye, ht_eye = self._eye_head(hp_meas, ht_meas, hp_cmd, ht_cmd)
+        eye = self._eyes(geom.head_from_robot(p_robot, hp_eye, ht_eye))
+        self._eye_ref = (0.5 * (eye.l_pan + eye.r_pan), 0.5 * (eye.l_tilt + eye.r_tilt))
+        q = geom.joints_from_paper(hp_cmd, ht_cmd, eye.l_pan, eye.l_tilt, eye.r_pan,
+                                   eye.r_tilt)
+        if base_yaw != 0.0 or base_forward != 0.0:
+            level = 'base'
+        elif self._pan_active or self._tilt_active:
+            level = 'head'
+        else:
+            level = 'eyes'
+        diag = {
+            'gamma_p': gammas[0], 'gamma_t': gammas[1],
+            'eye_pose_ok': float(eye.ok), 'eye_residual_u': eye.residual_u,
+            'eye_residual_v': eye.residual_v, 'eye_passes': float(eye.passes),
+            'eye_reason': eye.reason, 'head_pan_engaged': float(self._pan_active),
+            'head_tilt_engaged': float(self._tilt_active),
+        }
+        if eye_check is not None:
+            diag['eyes_suffice'] = float(eye_check.ok and not (
+                self._pan_active or self._tilt_active))
+        if phase:
+            diag['approach_phase'] = phase
+        return GazeCommand(q, base_yaw, base_forward, level, diag)
+
+    def _approach(self, p_robot, hp_meas, ht_meas, base_state):
+        """A.7: face the target with base and head (head pan 0), then drive straight."""
+        cfg, geom = self.cfg, self.geom
+        x, _, z = p_robot
+        # Bearing of the target from the base (REP-103 yaw, left positive).
+        bearing = -math.atan2(x, z)
+        forward = z  # the robot frame's Z is base_link's x through the neck axis
+        hp, ht = self._head
+        p_head = geom.head_from_robot(p_robot, 0.0, ht)
+        gamma_t = math.atan2(p_head[1], p_head[2])
+        eye = self._eyes(p_head)
+        ht_new = self._update_tilt(p_robot, 0.0, ht, p_head, gamma_t, eye)
+        ht_cmd = max(-cfg.head_tilt_max, min(cfg.head_tilt_max, ht_new))
+        self._pan_active = False
+        self._head = (0.0, ht_cmd)
+        facing = abs(bearing) <= cfg.face_tolerance and abs(hp_meas) <= cfg.face_tolerance
+        remaining = forward - cfg.approach_distance
+        yaw, fwd = 0.0, 0.0
+        if self._phase == 'drive' and abs(bearing) > 3.0 * cfg.face_tolerance:
+            self._phase = 'turn'
+        if self._phase == 'turn':
+            if facing and abs(base_state.yaw_rate) < 0.05:
+                self._phase = 'drive'
+            else:
+                yaw = bearing
+                if cfg.approach_max_yaw > 0.0:
+                    yaw = max(-cfg.approach_max_yaw, min(cfg.approach_max_yaw, yaw))
+        if self._phase == 'drive':
+            if remaining <= cfg.stop_tolerance:
+                self._phase = 'arrived'
+            else:
+                fwd = remaining
+        return self._command(p_robot, hp_meas, ht_meas, 0.0, ht_cmd, yaw, fwd,
+                             gammas=(math.atan2(p_head[0], p_head[2]), gamma_t),
+                             phase=self._phase)
+
+
+register_strategy('hierarchy', HierarchyStrategy)
