@@ -33,6 +33,7 @@ from .transforms import (closest_points_on_lines, rotation_about_axis, transform
 __all__ = [
     'HeadModel',
     'check_head_joints',
+    'head_joints_from_mapping',
     'GazeState',
     'VergeSolution',
     'VM_COLUMNS',
@@ -76,6 +77,21 @@ def check_head_joints(q, name='q'):
     if not np.all(np.isfinite(q)):
         raise ValueError(f'{name} must be finite')
     return q
+
+
+def head_joints_from_mapping(joints):
+    """Head joint vector (6,) (rad, HEAD_JOINTS order) from ``{name: position}``.
+
+    Values may also be ``(position, velocity)`` pairs, as
+    :func:`head_kinematics.ros_utils.parse_joint_state` returns them. Raises ``ValueError``
+    naming the missing head joints.
+    """
+    missing = [n for n in HEAD_JOINTS if n not in joints]
+    if missing:
+        raise ValueError(f'head joints missing: {missing}')
+    values = [joints[n] for n in HEAD_JOINTS]
+    q = np.array([v[0] if isinstance(v, (tuple, list)) else v for v in values], dtype=float)
+    return check_head_joints(q)
 
 
 def _check_point(point, name='point'):

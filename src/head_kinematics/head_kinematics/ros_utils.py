@@ -28,6 +28,8 @@ __all__ = [
     'parse_joint_state',
     'parse_trajectory_point',
     'stamp_problem',
+    'pose_stamped_from_transform',
+    'point_stamped',
     'run_node',
 ]
 
@@ -239,6 +241,31 @@ def stamp_problem(stamp_sec, now_sec, max_past, max_future):
     if stamp_sec < now_sec - max_past:
         return f'stamp {now_sec - stamp_sec:.3f} s in the past'
     return None
+
+
+def pose_stamped_from_transform(A2B, stamp, frame_id):
+    """A geometry_msgs/PoseStamped of a 4 x 4 transform (frame A's pose in ``frame_id``)."""
+    from geometry_msgs.msg import PoseStamped
+
+    from .transforms import xyz_quaternion_xyzw_from_transform
+    xyz, quat = xyz_quaternion_xyzw_from_transform(A2B)
+    msg = PoseStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = (float(v) for v in xyz)
+    (msg.pose.orientation.x, msg.pose.orientation.y, msg.pose.orientation.z,
+     msg.pose.orientation.w) = (float(v) for v in quat)
+    return msg
+
+
+def point_stamped(point, stamp, frame_id):
+    """A geometry_msgs/PointStamped of a point (3,) in m."""
+    from geometry_msgs.msg import PointStamped
+    msg = PointStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
+    return msg
 
 
 def run_node(node_factory, args=None):

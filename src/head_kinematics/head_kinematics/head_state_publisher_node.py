@@ -1,0 +1,96 @@
+"""head_state_publisher: camera poses and the fixation point from joint states.
+
+Subscribes ``joint_states`` (sensor QoS) and publishes, stamped like the joint state they come
+from, ``stereo/left/pose`` and ``stereo/right/pose`` (geometry_msgs/PoseStamped, each optical
+frame in ``frame_id``) and ``gaze/fixation_point`` (geometry_msgs/PointStamped, where the optical
+axes meet). No fixation point is published for parallel, diverging, too distant or clearly skew
+axes; the reason goes to the debug log. All geometry is in :mod:`head_kinematics.robot_model`.
+"""
+
+from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+from .description import ALL_JOINTS
+from .robot_model import HeadModel, head_joints_from_mapping
+from .ros_utils import (declare_parameter, parse_joint_state, point_stamped,
+                        pose_stamped_from_transform, run_node, SENSOR_PUB_QOS, SENSOR_SUB_QOS,
+                        stamp_problem, stamp_to_sec)
+
+THROTTLE_S = 2.0
+
+
+class HeadStatePublisher(Node):
+    """Republishes the head's geometry for every valid joint state."""
+
+    def __init__(self):
+        super().__init__('head_state_publisher')
+        self.frame_id = declare_parameter(
+            self, 'frame_id', 'base_link',
+            'frame of the published poses and fixation point: the robot base frame')
+        self.max_distance = declare_parameter(
+            self, 'max_fixation_distance', 100.0,
+            'farthest fixation point published; nearly parallel axes meet farther than this '
+            'and get none', unit='m', min_value=0.1, max_value=1.0e6)
+        self.max_gap = declare_parameter(
+            self, 'max_axis_gap', 0.1,
+            'largest distance between skew optical axes for which their closest point still '
+            'counts as the fixation point', unit='m', min_value=1e-6, max_value=10.0)
+        self.max_age = declare_parameter(
+            self, 'max_stamp_age', 5.0,
+            'joint states older than this (node clock) are dropped; 0 disables the check',
+            unit='s', min_value=0.0, max_value=3600.0)
+        self.max_future = declare_parameter(
+            self, 'max_stamp_future', 0.5,
+            'joint states stamped further ahead of the node clock are dropped', unit='s',
+            min_value=0.0, max_value=3600.0)
+        self.max_past = self.max_age if self.max_age > 0.0 else float('inf')
+        self.model = HeadModel()
+        self.pub_left = self.create_publisher(PoseStamped, 'stereo/left/pose', SENSOR_PUB_QOS)
+        self.pub_right = self.create_publisher(PoseStamped, 'stereo/right/pose',
+                                               SENSOR_PUB_QOS)
+        self.pub_fixation = self.create_publisher(PointStamped, 'gaze/fixation_point',
+                                                  SENSOR_PUB_QOS)
+        self.create_subscription(JointState, 'joint_states', self.on_joint_state,
+                                 SENSOR_SUB_QOS)
+        self.get_logger().info(f'publishing camera poses and fixation point in {self.frame_id}')
+
+    def _drop(self, why):
+        self.get_logger().warning(f'joint state dropped: {why}',
+                                  throttle_duration_sec=THROTTLE_S)
+
+    def on_joint_state(self, msg):
+        """Publish both camera poses and, when the axes meet, the fixation point."""
+        try:
+            q = head_joints_from_mapping(parse_joint_state(msg, known_names=ALL_JOINTS))
+        except ValueError as exc:
+            self._drop(str(exc))
+            return
+        stamp = stamp_to_sec(msg.header.stamp)
+        now = self.get_clock().now().nanoseconds * 1e-9
+        if now > 0.0:
+            problem = stamp_problem(stamp, now, self.max_past, self.max_future)
+        else:  # before the first sim-time clock message no age can be judged
+            problem = 'zero stamp' if stamp <= 0.0 else None
+        if problem:
+            self._drop(problem)
+            return
+        state = self.model.gaze_state(q, max_distance=self.max_distance, max_gap=self.max_gap)
+        for pub, camera2base in zip((self.pub_left, self.pub_right), state.camera_poses):
+            pub.publish(pose_stamped_from_transform(camera2base, msg.header.stamp,
+                                                    self.frame_id))
+        if state.ok:
+            self.pub_fixation.publish(point_stamped(state.fixation_point, msg.header.stamp,
+                                                    self.frame_id))
+        else:
+            self.get_logger().debug(f'no fixation point: {state.reason}',
+                                    throttle_duration_sec=THROTTLE_S)
+
+
+def main(args=None):
+    """Run the head_state_publisher node."""
+    run_node(HeadStatePublisher, args)
+
+
+if __name__ == '__main__':
+    main()
