@@ -103,6 +103,7 @@ def plot_motors(run, path):
                 label='actual (joint_states)')
         ax.set_title(name.replace('_', ' '))
         ax.set_ylabel('angle (rad)')
+        _min_span(ax, 0.2)
         ax.grid(alpha=0.3)
         ax.legend(loc='best', fontsize=8)
     flat[0].legend(loc='best', fontsize=8)
@@ -165,6 +166,8 @@ def plot_target(run, path):
     ax = axes[0, 1]
     ax.plot(run.target_world[:, 0], run.target_world[:, 1], color='tab:red', lw=1.6,
             label='target')
+    if len(run.target_world):
+        ax.plot(*run.target_world[-1, :2], '*', color='tab:red', ms=12, label='target at the end')
     if len(run.robot_xyz):
         ax.plot(run.robot_xyz[:, 0], run.robot_xyz[:, 1], color='tab:blue', lw=2.0,
                 label='robot (base_link)')

@@ -1,0 +1,197 @@
+"""Record every topic of a running suite into a rosbag2 MCAP recording, from Python.
+
+:class:`GraphClient` is an rclpy node in a private Context (its own executor thread): it
+follows the sim clock, waits for matched endpoints, calls services. :class:`TopicRecorder`
+uses it to subscribe to every topic it discovers with *raw* subscriptions (the CDR bytes as
+published, exactly what ``ros2 bag record`` stores) and writes them to a
+:class:`tools.bag.BagWriter`. Images can be thinned to a lower rate (``image_period``, by their
+header stamps); everything else is kept.
+"""
+
+import functools
+import struct
+import threading
+import time
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from .msgdefs import message_class
+
+__all__ = ['GraphClient', 'TopicRecorder', 'header_stamp_ns']
+
+IMAGE_TYPE = 'sensor_msgs/msg/Image'
+
+
+def header_stamp_ns(data):
+    """The header stamp (ns) of a CDR-serialized stamped message (its first field)."""
+    sec, nanosec = struct.unpack_from('<iI' if data[1] == 1 else '>iI', data, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
+class GraphClient:
+    """A node in its own Context and domain, spinning in a background thread."""
+
+    def __init__(self, domain_id=None, name='suite_tools'):
+        self.context = rclpy.Context()
+        kwargs = {} if domain_id is None else {'domain_id': int(domain_id)}
+        rclpy.init(context=self.context, **kwargs)
+        self.node = Node(name, context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.sim_time = None            # latest clock (s), None until one arrived
+        self.clock_count = 0
+        self._clock_wall = None
+        self._clients = {}
+        self.node.create_subscription(Clock, '/clock', self._on_clock, QoSProfile(
+            depth=10, reliability=ReliabilityPolicy.RELIABLE))
+        self._thread = threading.Thread(target=self._spin, daemon=True, name='graph_client')
+        self._thread.start()
+
+    def _spin(self):
+        while self.context.ok():
+            try:
+                self.executor.spin_once(timeout_sec=0.05)
+            except Exception:  # the context went down under the executor
+                if not self.context.ok():
+                    return
+                raise
+
+    def _on_clock(self, msg):
+        self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
+        self.clock_count += 1
+        self._clock_wall = time.monotonic()
+
+    def clock_age(self):
+        """Wall seconds since the last clock message (inf if none)."""
+        return float('inf') if self._clock_wall is None else time.monotonic() - self._clock_wall
+
+    def close(self):
+        """Destroy the node and shut the private context down."""
+        self.executor.shutdown(timeout_sec=1.0)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+        self._thread.join(timeout=2.0)
+
+    # -- the graph -------------------------------------------------------------------------------
+
+    def publishers(self, topic):
+        """Publishers on ``topic`` other than this node."""
+        return self.node.count_publishers(topic)
+
+    def subscribers(self, topic):
+        """Subscriptions on ``topic`` (this node's own included)."""
+        return self.node.count_subscribers(topic)
+
+    def service_ready(self, name, srv_type):
+        """True if the service ``name`` has a server."""
+        client = self._clients.get(name)
+        if client is None:
+            client = self._clients[name] = self.node.create_client(srv_type, name)
+        return client.service_is_ready()
+
+    def call(self, name, srv_type, request=None, timeout=10.0):
+        """Call a service and return its response (``TimeoutError`` otherwise)."""
+        self.service_ready(name, srv_type)
+        client = self._clients[name]
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f'service {name} not available after {timeout:.0f} s')
+        future = client.call_async(request if request is not None else srv_type.Request())
+        deadline = time.monotonic() + timeout
+        while not future.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'no response from {name} after {timeout:.0f} s')
+            time.sleep(0.01)
+        return future.result()
+
+    def set_parameters(self, node_name, params, timeout=10.0):
+        """Set parameters of another node (``{name: value}``); returns the results."""
+        from rcl_interfaces.srv import SetParameters
+        from rclpy.parameter import Parameter
+        request = SetParameters.Request(parameters=[
+            Parameter(k, value=v).to_parameter_msg() for k, v in params.items()])
+        return self.call(f'/{node_name}/set_parameters', SetParameters, request,
+                         timeout).results
+
+
+class TopicRecorder:
+    """Record every topic the graph shows into ``bag`` (a :class:`tools.bag.BagWriter`).
+
+    Call :meth:`discover` now and then (new topics appear as nodes start); :meth:`stop` ends
+    the subscriptions (the bag stays open for the caller to close).
+    """
+
+    def __init__(self, client, bag, image_period=0.0, exclude=()):
+        self.client = client
+        self.bag = bag
+        self.image_period = float(image_period)
+        self.exclude = set(exclude)
+        self._subs = {}
+        self._last_image = {}
+        self.counts = {}
+        self.dropped_images = 0
+        self._recording = True
+
+    def discover(self):
+        """Subscribe to topics not recorded yet; returns the names added."""
+        if not self._recording:
+            return []
+        added = []
+        node = self.client.node
+        for name, types in node.get_topic_names_and_types():
+            if name in self._subs or name in self.exclude or not types:
+                continue
+            type_name = types[0]
+            try:
+                cls = message_class(type_name)
+            except (ImportError, ValueError):
+                continue  # a type this environment cannot import cannot be recorded
+            infos = [i for i in node.get_publishers_info_by_topic(name)
+                     if i.node_name != node.get_name()]
+            if not infos:
+                continue
+            reliable = any(i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                           for i in infos)
+            latched = all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                          for i in infos)
+            qos = QoSProfile(
+                history=HistoryPolicy.KEEP_LAST, depth=30 if type_name == IMAGE_TYPE else 200,
+                reliability=(ReliabilityPolicy.RELIABLE if reliable
+                             else ReliabilityPolicy.BEST_EFFORT),
+                durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
+                            else DurabilityPolicy.VOLATILE))
+            self.bag.add_topic(name, type_name, [i.qos_profile for i in infos])
+            callback = functools.partial(self._on_message, name, type_name == IMAGE_TYPE)
+            self._subs[name] = node.create_subscription(cls, name, callback, qos, raw=True)
+            self.counts[name] = 0
+            added.append(name)
+        return added
+
+    def _on_message(self, topic, is_image, data):
+        if not self._recording:
+            return
+        now = time.time_ns()
+        if is_image:
+            stamp = header_stamp_ns(data)
+            last = self._last_image.get(topic)
+            if last is not None and 0 <= stamp - last < self.image_period * 1e9 - 1e6:
+                self.dropped_images += 1
+                return
+            self._last_image[topic] = stamp
+        self.bag.write(topic, data, now)
+        self.counts[topic] += 1
+
+    def stop(self):
+        """Unsubscribe from everything."""
+        self._recording = False
+        for sub in self._subs.values():
+            self.client.node.destroy_subscription(sub)
+        self._subs.clear()
+
+    @property
+    def topics(self):
+        """Names of the topics being recorded."""
+        return sorted(self.counts)
