@@ -169,7 +169,7 @@ def test_floor_layer_depth_and_horizon():
     assert np.all(np.isinf(depth[:167])) and np.all(np.isfinite(depth[168:]))
     # Row v sees the floor at depth 1.25 fy / (v - cy).
     for v in (170, 200, 299):
-        np.testing.assert_allclose(depth[v], 1.25 * 350.0 / (v - 149.5))
+        np.testing.assert_allclose(depth[v], 1.25 * 350.0 / (v - 149.5), rtol=1e-5)
     assert np.all(rgb[:167] == SKY_RGB) and rgb[200:].std() > 10.0
     red = (rgb[:, :, 0].astype(int) > 90) & (rgb[:, :, 1] < 0.3 * rgb[:, :, 0])
     assert not red.any()

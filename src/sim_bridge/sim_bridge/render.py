@@ -68,8 +68,7 @@ def depth_from_gl_buffer(buffer, near, far):
     buffer = np.asarray(buffer, dtype=np.float64)
     with np.errstate(divide='ignore'):
         depth = far * near / (far - (far - near) * buffer)
-    depth[buffer >= 1.0] = np.inf
-    return depth
+    return np.where(buffer >= 1.0, np.inf, depth)
 
 
 def floor_texture(texels_per_square=128, line=3):
@@ -115,24 +114,28 @@ class FloorLayer:
     extent : float
         The floor ends this far (m) from the camera, measured along the optical axis; beyond
         it (and above the horizon) is sky.
+    haze : float
+        Beyond this depth (m) the floor is drawn in the texture's mean colour: its squares
+        would be smaller than a pixel there and alias into flickering moire.
     """
 
-    def __init__(self, K, width, height, square=0.5, extent=25.0, texture=None):
+    def __init__(self, K, width, height, square=0.5, extent=25.0, haze=12.0, texture=None):
         self.K = np.asarray(K, dtype=float)
         self.width = int(width)
         self.height = int(height)
         self.extent = float(extent)
+        self.haze = float(haze)
         self.texture = floor_texture() if texture is None else np.ascontiguousarray(texture)
+        self._haze = np.empty((self.height, self.width, 3), np.uint8)
+        self._haze[:] = self.texture.reshape(-1, 3).mean(axis=0).round().astype(np.uint8)
         tex_n = self.texture.shape[0]
         a = 2.0 * square / tex_n  # m per texel
         # Texel (i, j) (centre at integers) -> floor (X, Y): tile origin at the world origin.
         self._floor_from_texel = np.array([[a, 0.0, 0.5 * a], [0.0, a, 0.5 * a],
                                            [0.0, 0.0, 1.0]])
         self._K_inv = np.linalg.inv(self.K)
-        u, v = np.meshgrid(np.arange(self.width, dtype=np.float64),
-                           np.arange(self.height, dtype=np.float64))
-        self._u = u
-        self._v = v
+        self._u = np.arange(self.width, dtype=np.float32)
+        self._v = np.arange(self.height, dtype=np.float32)[:, None]
         self._sky = np.empty((self.height, self.width, 3), np.uint8)
         self._sky[:] = SKY_RGB
 
@@ -143,17 +146,19 @@ class FloorLayer:
         if t[2] <= 0.0:
             return self._sky.copy(), np.full((self.height, self.width), np.inf)
         # World z of the ray through each pixel, per unit of optical depth: linear in (u, v).
-        a = R[2, :] @ self._K_inv
-        dz = a[0] * self._u + a[1] * self._v + a[2]
-        with np.errstate(divide='ignore', invalid='ignore'):
-            depth = np.where(dz < 0.0, -t[2] / dz, np.inf)
-        depth[depth > self.extent] = np.inf
+        a = (R[2, :] @ self._K_inv).astype(np.float32)
+        dz = a[0] * self._u + (a[1] * self._v + a[2])
+        # Floor depth -t_z / dz where the ray goes down and meets the floor within the extent.
+        floor_hit = dz < (-t[2] / self.extent)
+        with np.errstate(divide='ignore'):
+            depth = np.where(floor_hit, np.float32(-t[2]) / dz, np.float32(np.inf))
         # Floor (X, Y, 1) -> pixel: K R^T [e_x, e_y, -t].
         Rt = R.T
         img_from_floor = self.K @ np.column_stack([Rt[:, 0], Rt[:, 1], -Rt @ t])
         img_from_texel = img_from_floor @ self._floor_from_texel
+        # Nearest texel: a texel is 4 mm of floor, under a pixel from 1 m away on.
         floor = cv2.warpPerspective(self.texture, img_from_texel, (self.width, self.height),
-                                    flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        sky = ~np.isfinite(depth)
-        floor[sky] = SKY_RGB
+                                    flags=cv2.INTER_NEAREST, borderMode=cv2.BORDER_WRAP)
+        np.copyto(floor, self._haze, where=(dz > (-t[2] / self.haze))[:, :, None])
+        np.copyto(floor, self._sky, where=~floor_hit[:, :, None])
         return floor, depth

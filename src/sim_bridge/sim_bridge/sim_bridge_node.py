@@ -12,6 +12,7 @@ import math
 import threading
 import time
 
+import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -322,6 +323,9 @@ class SimBridgeNode(Node):
 
 def main(args=None):
     """Entry point of the ``sim_bridge`` executable."""
+    # OpenCV's thread pool costs more than it gains on 400 x 300 floor warps when the
+    # machine's cores are busy with the rest of the suite (measured 1.9 vs 2.4 ms).
+    cv2.setNumThreads(1)
     run_node(SimBridgeNode, args=args)
 
 

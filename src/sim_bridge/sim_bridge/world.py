@@ -351,12 +351,16 @@ class SimWorld:
             lightAmbientCoeff=0.6, lightDiffuseCoeff=0.4, lightSpecularCoeff=0.0,
             renderer=pybullet.ER_TINY_RENDERER,
             flags=pybullet.ER_NO_SEGMENTATION_MASK)
-        objects = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[:, :, :3]
-        depth = depth_from_gl_buffer(np.reshape(depth_buffer, (h, w)), _NEAR, _FAR)
+        rgba = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)
         image, floor_depth = self._floor_layer[side].render(camera2world)
-        # The floor hides what lies below it; everything else TinyRenderer drew is in front.
-        front = depth < floor_depth
-        image[front] = objects[front]
+        # Pixels where TinyRenderer drew something (robot, target) in front of the floor: the
+        # floor hides only what lies below it.
+        drawn = np.flatnonzero(np.asarray(depth_buffer).reshape(-1) < 1.0)
+        if drawn.size:
+            depth = depth_from_gl_buffer(np.asarray(depth_buffer).reshape(-1)[drawn], _NEAR,
+                                         _FAR)
+            front = drawn[depth < floor_depth.reshape(-1)[drawn]]
+            image.reshape(-1, 3)[front] = rgba.reshape(-1, 4)[front, :3]
         return image
 
     def render_stereo(self):
