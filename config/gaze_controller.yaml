@@ -38,3 +38,28 @@ gaze_controller:
       approach_max_yaw: 0.3490658503988659     # [rad] 20 deg per goal while turning (0: none)
       approach_stop_tolerance: 0.01            # [m]
       eye_head_lead: 0.05                      # [s] eyes solved for the neck this far ahead
+    # Strategy virtual_mechanism (paper 001, gaze_math.md B): both eyes' virtual links on the
+    # target, weighted pseudo-inverse over the branching tree, a secondary task in the null
+    # space. The target velocity fit uses the shared velocity_window / jump_distance above.
+    virtual_mechanism:
+      include_base: true               # base yaw is a (costly) joint of the tree
+      # W diagonal: [base_yaw, neck_pan, neck_tilt, left_eye_pan, left_eye_tilt, left_length,
+      #              right_eye_pan, right_eye_tilt, right_length]; larger moves less.
+      weights: [10.0, 0.5, 0.5, 0.05, 0.05, 1.0e-05, 0.05, 0.05, 1.0e-05]
+      gain: 5.0                        # [1/s] K_p of the tip error
+      null_space: posture              # posture | joint_limits | nod | none
+      null_gain: 1.0                   # [1/s] K_n
+      posture: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [rad] q_0, HEAD_JOINTS order
+      limit_margin: 0.2                # [-] joint_limits: end zone, fraction of the range
+      nod_amplitude: 0.1               # [rad] nod: neck tilt A sin(2 pi f t)
+      nod_frequency: 0.25              # [Hz]
+      project_null_space: true         # false: null-space rates unprojected (disturb gaze)
+      singular_threshold: 0.05         # [-] damping below this fraction of the nominal sigma
+      max_damping: 0.05                # [-] lambda at a singularity, fraction of nominal sigma
+      min_length: 0.1                  # [m] virtual link bounds
+      max_length: 20.0                 # [m]
+      velocity_scale: 0.95             # [-] fraction of each joint's max speed commanded
+      max_base_rate: 1.0               # [rad/s]
+      max_base_lead: 0.5               # [rad] base goal ahead of the measured heading
+      resync_threshold: 0.15           # [rad] command lead over the measured joints
+      joint_offsets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [rad] deliberate model error (control)

@@ -1,10 +1,11 @@
 """Strategy ``virtual_mechanism`` (paper 001): weighted redundancy resolution, null-space tasks.
 
 The closed-loop cases run a pure simulation of the kinematics: steppers that reach their
-commanded position at their max speed, a base that turns toward its goal with a first-order
-lag, a perfect perception; the pixel error is measured by projecting the target through the
-true cameras. One step of the steppers (0.072 deg) is 0.44 px at f = 350 px, so "centred" means
-within 0.5 px.
+commanded position at their max speed within the cycle, a base that turns toward its goal with
+a first-order lag, a perfect perception whose point is predicted to the end of the cycle (what
+the controller's ``actuation_lead`` does); the pixel error is measured at the end of each cycle
+by projecting the target through the true cameras. One step of the steppers (0.072 deg) is
+0.44 px at f = 350 px, so "centred" means within 0.5 px.
 """
 
 import numpy as np
@@ -14,7 +15,7 @@ from gaze_controller.strategy import BaseState, make_strategy, STRATEGIES
 from gaze_controller.virtual_mechanism import (damping_factor, DEFAULT_WEIGHTS,
                                                joint_limit_rates, nod_rates,
                                                null_space_projector, resolve_rates,
-                                               TargetTrack, VirtualMechanismController,
+                                               VirtualMechanismController,
                                                VirtualMechanismStrategy, vm_joint_names,
                                                weighted_pinv)
 from head_kinematics.robot_model import HeadModel
@@ -53,7 +54,7 @@ def simulate(model, target_fn, duration, controller=None, true_model=None, base_
     out = {'t': [], 'error': [], 'q': [], 'heading': [], 'steps': []}
     for k in range(int(duration * RATE)):
         t = k * dt
-        target_base = rot_z(-heading) @ target_fn(t)
+        target_base = rot_z(-heading) @ target_fn(t + dt)
         step = ctrl.step(target_base, q, yaw_rate, 0.0 if k == 0 else dt, t)
         q = q + np.clip(step.head - q, -true_model.max_velocity * dt,
                         true_model.max_velocity * dt)
@@ -168,24 +169,6 @@ def test_nod_rate_is_the_sinusoid_velocity_on_the_sinusoid():
     on = amp * np.sin(2 * np.pi * freq * t)
     assert np.allclose(nod_rates(on, t, amp, freq, 3.0),
                        amp * 2 * np.pi * freq * np.cos(2 * np.pi * freq * t))
-
-
-def test_target_track_estimates_a_constant_velocity_and_restarts_on_a_jump():
-    track = TargetTrack(window=0.4, jump_distance=0.15)
-    v = np.array([0.2, -0.1, 0.05])
-    for k in range(20):
-        t = k / RATE
-        track.add(t, np.array([1.0, 0.0, 1.2]) + v * t)
-    pos, vel = track.estimate()
-    assert np.allclose(vel, v, atol=1e-9)
-    assert np.allclose(pos, np.array([1.0, 0.0, 1.2]) + v * 19 / RATE, atol=1e-9)
-    track.add(20 / RATE, [2.0, 1.0, 1.2])      # a different target
-    pos, vel = track.estimate()
-    assert np.allclose(pos, [2.0, 1.0, 1.2]) and np.all(vel == 0.0)
-    with pytest.raises(ValueError, match='window'):
-        TargetTrack(window=0.0)
-    with pytest.raises(ValueError, match='empty'):
-        TargetTrack().estimate()
 
 
 # -- closed loop ---------------------------------------------------------------------------------

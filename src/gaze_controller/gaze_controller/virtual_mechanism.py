@@ -35,11 +35,16 @@ Design decisions:
   ``J W^-1/2`` falls below ``singular_threshold`` times its value at the nominal pose (home, a
   target 1.5 m ahead); ``lambda_max = max_damping`` times that nominal value. The null-space
   projector is always the exact (undamped, rank-truncated) one.
-* Target velocity ``r_dot``: least-squares straight-line fit of the target track over the last
-  ``velocity_window`` s, in a frame that does not turn with the base (the measured base yaw rate
-  is integrated); a jump larger than ``jump_distance`` restarts the track. For a target moving
-  at constant velocity the fit is exact, so the feedforward leaves no steady lag. The fitted
-  position is predicted ``prediction_time`` s ahead (perception and stepper latency).
+* Target: the controller around the strategy already predicts the target to the instant the
+  commands act (``actuation_lead``). The velocity ``r_dot`` is the controller's least-squares
+  line fit (:class:`~gaze_controller.controller.TargetPredictor`, the shared
+  ``velocity_window``, ``velocity_deadband``, ``max_target_speed``, ``jump_distance``) over the
+  points the strategy receives, in a frame that does not turn with the base (the measured base
+  yaw rate is integrated). For a target moving at constant velocity the fit is exact, so the
+  feedforward leaves no steady lag.
+* Timing: a command sent now must be the pose for the target it was given. With the
+  feedforward integrated over the cycle, the internal state would run one cycle ahead, so the
+  error term uses the target one cycle back along its velocity: ``e = r - r_dot dt - x_vm``.
 * Null-space tasks: ``posture`` (``q_dot_n = -K_n (q - q_0)`` on the neck and eyes),
   ``joint_limits`` (the same pull, but only inside a ``limit_margin`` zone at each end of a
   range), ``nod`` (paper 001 section 3.3: the neck tilt tracks ``A sin(2 pi f t)``, with its
@@ -51,6 +56,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .controller import TargetPredictor
 from .strategy import GazeCommand, GazeStrategy, ParameterSpec, register_strategy
 
 __all__ = [
@@ -64,7 +70,6 @@ __all__ = [
     'posture_rates',
     'joint_limit_rates',
     'nod_rates',
-    'TargetTrack',
     'VmStep',
     'VirtualMechanismController',
     'VirtualMechanismStrategy',
@@ -162,13 +167,13 @@ def resolve_rates(J, weights, task_rate, null_rate, lower_rate, upper_rate, *,
     for _ in range(n):
         Jf = J[:, free]
         b = task_rate - J[:, ~free] @ q_dot[~free]
-        _, sigma = weighted_pinv(Jf, w[free])
+        exact, sigma = weighted_pinv(Jf, w[free])
         sigma_min = float(sigma[-1])
         damping = damping_factor(sigma_min, sigma_threshold, max_damping)
-        J_pinv = weighted_pinv(Jf, w[free], damping)[0] if damping > 0.0 else _
+        J_pinv = weighted_pinv(Jf, w[free], damping)[0] if damping > 0.0 else exact
         rates = J_pinv @ b
         if project:
-            rates = rates + null_space_projector(Jf, w[free]) @ null_rate[free]
+            rates = rates + null_rate[free] - exact @ (Jf @ null_rate[free])
         else:
             rates = rates + null_rate[free]
         q_dot[free] = rates
@@ -214,64 +219,6 @@ def nod_rates(q_tilt, phase_time, amplitude, frequency, gain):
     omega = 2.0 * np.pi * frequency
     desired = amplitude * np.sin(omega * phase_time)
     return amplitude * omega * np.cos(omega * phase_time) + gain * (desired - q_tilt)
-
-
-# -- target track --------------------------------------------------------------------------
-
-
-class TargetTrack:
-    """Position and velocity of the target by a least-squares line over a time window.
-
-    Points are given in a frame that does not turn with the base. The fit ``p(t) = a + b (t -
-    t_last)`` over the samples of the last ``window`` s gives the smoothed position ``a`` and the
-    velocity ``b`` (0 until ``min_samples`` points are there). A point farther than
-    ``jump_distance`` (m) from the prediction, or a gap longer than the window, restarts the
-    track (a new target or a saccade test is not smeared into a velocity).
-    """
-
-    def __init__(self, window=0.4, min_samples=3, jump_distance=0.15):
-        if window <= 0.0 or min_samples < 2 or jump_distance <= 0.0:
-            raise ValueError('window and jump_distance must be > 0 and min_samples >= 2')
-        self.window = float(window)
-        self.min_samples = int(min_samples)
-        self.jump_distance = float(jump_distance)
-        self.clear()
-
-    def clear(self):
-        """Forget every sample."""
-        self._t = []
-        self._p = []
-
-    def add(self, t, point):
-        """Add the target ``point`` (3,) (m) measured at ``t`` (s)."""
-        point = np.asarray(point, dtype=float)
-        if self._t:
-            if t <= self._t[-1] - 1e-9 or t - self._t[-1] > self.window:
-                self.clear()
-            else:
-                pos, vel = self.estimate()
-                if np.linalg.norm(pos + vel * (t - self._t[-1]) - point) > self.jump_distance:
-                    self.clear()
-        if self._t and abs(t - self._t[-1]) < 1e-9:
-            self._p[-1] = point
-            return
-        self._t.append(float(t))
-        self._p.append(point)
-        while self._t[-1] - self._t[0] > self.window:
-            del self._t[0]
-            del self._p[0]
-
-    def estimate(self):
-        """``(position (3,), velocity (3,))`` at the newest sample; velocity 0 if too few."""
-        if not self._t:
-            raise ValueError('the track is empty')
-        if len(self._t) < self.min_samples:
-            return self._p[-1].copy(), np.zeros(3)
-        t = np.asarray(self._t) - self._t[-1]
-        P = np.asarray(self._p)
-        A = np.column_stack([np.ones_like(t), t])
-        coef, *_ = np.linalg.lstsq(A, P, rcond=None)
-        return coef[0], coef[1]
 
 
 # -- controller ----------------------------------------------------------------------------
@@ -327,8 +274,9 @@ class VirtualMechanismController:
                  nod_amplitude=0.15, nod_frequency=0.25, project_null_space=True,
                  singular_threshold=0.05, max_damping=0.05, min_length=0.1, max_length=20.0,
                  max_length_rate=10.0, velocity_scale=0.95, max_base_rate=1.0,
-                 max_base_lead=0.5, velocity_window=0.4, jump_distance=0.15,
-                 prediction_time=0.0, resync_threshold=0.15, max_dt=0.2):
+                 max_base_lead=0.5, velocity_window=0.3, velocity_deadband=0.03,
+                 max_target_speed=2.0, jump_distance=0.15, resync_threshold=0.15,
+                 max_dt=0.2):
         self.model = model
         self.include_base = bool(include_base)
         n = 9 if self.include_base else 8
@@ -359,10 +307,10 @@ class VirtualMechanismController:
         self.velocity_scale = float(velocity_scale)
         self.max_base_rate = float(max_base_rate)
         self.max_base_lead = float(max_base_lead)
-        self.prediction_time = float(prediction_time)
         self.resync_threshold = float(resync_threshold)
         self.max_dt = float(max_dt)
-        self.track = TargetTrack(velocity_window, 3, jump_distance)
+        self.track = TargetPredictor(velocity_window, velocity_deadband, max_target_speed,
+                                     jump_distance)
         off = 1 if self.include_base else 0
         self._head_idx = np.array(_HEAD_FROM_VM) + off
         self._len_idx = np.array(_LENGTHS_FROM_VM) + off
@@ -388,7 +336,7 @@ class VirtualMechanismController:
         self.base_lead = 0.0
         self.heading = 0.0
         self.t0 = None
-        self.track.clear()
+        self.track.reset()
 
     def _null_rates(self, q_vm, phase_time):
         rates = np.zeros_like(q_vm)
@@ -439,21 +387,17 @@ class VirtualMechanismController:
 
         c, s = np.cos(self.heading), np.sin(self.heading)
         to_ground = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        self.track.add(t, to_ground @ target_base)
-        pos, vel = self.track.estimate()
-        # Predict where the target and the base heading will be when the command acts.
-        ahead = self.heading + yaw_rate * self.prediction_time
-        ca, sa = np.cos(ahead), np.sin(ahead)
-        to_base = np.array([[ca, sa, 0.0], [-sa, ca, 0.0], [0.0, 0.0, 1.0]])
-        r = to_base @ (pos + vel * self.prediction_time)
-        r_dot = to_base @ vel
+        r_dot = to_ground.T @ self.track.update(float(t), to_ground @ target_base)
+        r = target_base
         if self.lengths is None:
             self.lengths = self._lengths_towards(self.q_c, r)
 
         tips, J = self.model.vm_tips_and_jacobian(self.q_c, self.lengths,
                                                   include_base=self.include_base)
         error = np.concatenate([r - tips[0], r - tips[1]])
-        task_rate = np.tile(r_dot, 2) + self.gain * error
+        behind = r - r_dot * dt
+        task_error = np.concatenate([behind - tips[0], behind - tips[1]])
+        task_rate = np.tile(r_dot, 2) + self.gain * task_error
         q_vm = self._vm_vector()
         null_rate = self._null_rates(q_vm, float(t) - self.t0)
         period = dt if dt > 0.0 else 1.0 / 30.0
@@ -543,15 +487,6 @@ class VirtualMechanismStrategy(GazeStrategy):
         ParameterSpec(_P + 'max_base_lead', 0.5, 'Largest base goal ahead of the measured '
                       'heading (anti-windup while the base accelerates)', unit='rad',
                       min_value=0.0, max_value=3.2),
-        ParameterSpec(_P + 'velocity_window', 0.4, 'Window of the least-squares line fit that '
-                      'estimates the target velocity', unit='s', min_value=0.05,
-                      max_value=5.0),
-        ParameterSpec(_P + 'jump_distance', 0.15, "A target point this far from the track's "
-                      'prediction restarts the track', unit='m', min_value=0.01,
-                      max_value=10.0),
-        ParameterSpec(_P + 'prediction_time', 0.0, 'Predict the target this far beyond its '
-                      'stamp (latency of perception and steppers)', unit='s', min_value=0.0,
-                      max_value=0.5),
         ParameterSpec(_P + 'resync_threshold', 0.15, 'Largest lead of the internal command '
                       'over the measured joints', unit='rad', min_value=0.005,
                       max_value=1.0),
@@ -574,6 +509,10 @@ class VirtualMechanismStrategy(GazeStrategy):
         if weights.shape != (9,):
             raise ValueError(f'{_P}weights must have 9 values '
                              f'{list(vm_joint_names(True))}, got {list(weights)}')
+        # The target-velocity fit shares the controller's parameters.
+        shared = {name: float(self.params.get(name, default)) for name, default in (
+            ('velocity_window', 0.3), ('velocity_deadband', 0.03), ('max_target_speed', 2.0),
+            ('jump_distance', 0.15))}
         include_base = bool(p['include_base'])
         if not include_base:
             weights = weights[1:]
@@ -586,9 +525,8 @@ class VirtualMechanismStrategy(GazeStrategy):
                 singular_threshold=p['singular_threshold'], max_damping=p['max_damping'],
                 min_length=p['min_length'], max_length=p['max_length'],
                 velocity_scale=p['velocity_scale'], max_base_rate=p['max_base_rate'],
-                max_base_lead=p['max_base_lead'], velocity_window=p['velocity_window'],
-                jump_distance=p['jump_distance'], prediction_time=p['prediction_time'],
-                resync_threshold=p['resync_threshold'])
+                max_base_lead=p['max_base_lead'], resync_threshold=p['resync_threshold'],
+                **shared)
         except ValueError as exc:
             raise ValueError(f'{_P}*: {exc}') from None
         self.control_model = model
