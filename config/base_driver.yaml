@@ -1,3 +1,27 @@
+# base_driver: base goals and cmd_vel to absolute wheel set-points; wheel joint_states to odom.
+# Wheel geometry and servo limits come from config/robot.yaml (never repeated here); the speed
+# and acceleration limits below must fit them (the node refuses to start otherwise).
+# max_linear_velocity and stop_deceleration default to what the wheels allow (0.9975 m/s and
+# 1.5 m/s^2 at the rim on the reference robot); set them here only to go below that.
 base_driver:
   ros__parameters:
     use_sim_time: true
+    base_frame: base_link         # goals must be stamped in it; odom's child frame
+    odom_frame: odom
+    use_stamped_cmd_vel: false    # true: cmd_vel is geometry_msgs/TwistStamped
+    command_rate: 50.0            # Hz, wheel_controller/joint_trajectory set-points
+    linear_acceleration: 1.0      # m/s^2, goals and cmd_vel
+    max_yaw_rate: 1.5             # rad/s (86 deg/s)
+    yaw_acceleration: 2.5         # rad/s^2; with linear_acceleration at most the wheel limit
+    cmd_vel_timeout: 0.5          # s of cmd_vel silence, then the base stops
+    joint_state_timeout: 0.5      # s; older joint_states: the base stops (watchdog)
+    max_goal_distance: 5.0        # m
+    goal_max_age: 1.0             # s; older goal stamps are refused
+    max_future_stamp: 0.1         # s
+    goal_yaw_deadband: 0.002      # rad; smaller goal changes are ignored (no chatter)
+    goal_distance_deadband: 0.002  # m
+    goal_lateral_tolerance: 0.01  # m; largest |y|, |z| of a goal position
+    goal_tilt_tolerance: 0.01     # rad; largest tilt of a goal orientation off z
+    quaternion_norm_tolerance: 0.001
+    odom_wheel_variance: 0.0001   # m^2 per metre a wheel rolls (1 cm over 1 m)
+    odom_wheel_velocity_stddev: 0.05  # rad/s

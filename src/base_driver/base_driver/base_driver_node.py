@@ -1,6 +1,9 @@
 """ROS node: ``base_driver/goal`` and ``cmd_vel`` to ``wheel_controller/joint_trajectory``;
 ``joint_states`` to ``odom``. The logic is :class:`base_driver.driver.BaseDriverCore`."""
 
+import re
+import time
+
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from head_kinematics.description import ALL_JOINTS, load_description, WHEEL_JOINTS
 from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter,
@@ -115,6 +118,7 @@ class BaseDriverNode(Node):
         else:
             self.create_subscription(Twist, 'cmd_vel', self._on_twist, COMMAND_QOS)
         self.create_timer(1.0 / rate, self._on_timer)
+        self._warned = {}
         self.get_logger().info(
             f'base_driver ready: {rate:g} Hz set-points, cmd_vel as '
             f'{"TwistStamped" if stamped else "Twist"}, frames {self.odom_frame} -> '
@@ -123,24 +127,32 @@ class BaseDriverNode(Node):
     def _now(self):
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _warn(self, text, period=1.0):
+        # Throttled per kind of problem (the text without its numbers), so that one kind of bad
+        # input does not hide another.
+        key = re.sub(r'[-+]?[0-9][0-9.e+-]*', '#', text)
+        now = time.monotonic()
+        if now - self._warned.get(key, -period) >= period:
+            self._warned[key] = now
+            self.get_logger().warn(text)
+
     # -- inputs ------------------------------------------------------------------------------
 
     def _on_joint_state(self, msg):
         try:
             joints = parse_joint_state(msg, known_names=ALL_JOINTS)
         except ValueError as exc:
-            self.get_logger().warn(f'joint_states dropped: {exc}', throttle_duration_sec=2.0)
+            self._warn(f'joint_states dropped: {exc}', 2.0)
             return
         if not all(n in joints for n in WHEEL_JOINTS):
             if any(n in joints for n in WHEEL_JOINTS):
-                self.get_logger().warn('joint_states dropped: only one wheel joint',
-                                       throttle_duration_sec=2.0)
+                self._warn('joint_states dropped: only one wheel joint', 2.0)
             return
         (left, rate_left), (right, rate_right) = (joints[n] for n in WHEEL_JOINTS)
         reason = self.core.on_joint_state(self._now(), stamp_to_sec(msg.header.stamp),
                                           left, right, rate_left, rate_right)
         if reason:
-            self.get_logger().warn(f'joint_states dropped: {reason}', throttle_duration_sec=2.0)
+            self._warn(f'joint_states dropped: {reason}', 2.0)
             return
         self._publish_odometry(msg.header.stamp)
 
@@ -150,12 +162,12 @@ class BaseDriverNode(Node):
             yaw, distance = parse_goal(msg.header.frame_id, (p.x, p.y, p.z),
                                        (q.x, q.y, q.z, q.w), self.core.settings)
         except ValueError as exc:
-            self.get_logger().warn(f'goal dropped: {exc}', throttle_duration_sec=1.0)
+            self._warn(f'goal dropped: {exc}')
             return
         accepted, text = self.core.on_goal(self._now(), stamp_to_sec(msg.header.stamp), yaw,
                                            distance)
         if not accepted:
-            self.get_logger().warn(f'goal dropped: {text}', throttle_duration_sec=1.0)
+            self._warn(f'goal dropped: {text}')
         elif text != 'unchanged':
             self.get_logger().debug(f'goal {text}: yaw {yaw:.4f} rad, distance {distance:.4f} m')
 
@@ -164,8 +176,8 @@ class BaseDriverNode(Node):
 
     def _on_twist_stamped(self, msg):
         if msg.header.frame_id not in ('', self.base_frame):
-            self.get_logger().warn(f'cmd_vel dropped: frame_id {msg.header.frame_id!r} is not '
-                                   f'{self.base_frame!r}', throttle_duration_sec=1.0)
+            self._warn(f'cmd_vel dropped: frame_id {msg.header.frame_id!r} is not '
+                       f'{self.base_frame!r}')
             return
         self._cmd_vel(msg.twist, stamp_to_sec(msg.header.stamp))
 
@@ -174,17 +186,16 @@ class BaseDriverNode(Node):
         accepted, text = self.core.on_cmd_vel(self._now(), (lin.x, lin.y, lin.z),
                                               (ang.x, ang.y, ang.z), stamp)
         if not accepted:
-            self.get_logger().warn(f'cmd_vel dropped: {text}', throttle_duration_sec=1.0)
+            self._warn(f'cmd_vel dropped: {text}')
         elif text:
-            self.get_logger().warn(f'cmd_vel {text}', throttle_duration_sec=2.0)
+            self._warn(f'cmd_vel {text}', 2.0)
 
     # -- outputs -----------------------------------------------------------------------------
 
     def _on_timer(self):
         out = self.core.tick(self._now())
         if out is None:
-            self.get_logger().warn('no joint_states yet: not commanding the wheels',
-                                   throttle_duration_sec=5.0)
+            self._warn('no joint_states yet: not commanding the wheels', 5.0)
             return
         for level, text in out.events:
             if level == 'warn':

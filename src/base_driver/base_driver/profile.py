@@ -153,7 +153,9 @@ def ramp(v, target, acceleration, dt):
     and the exact distance covered meanwhile (units as :func:`plan_trapezoid`)."""
     dv = target - v
     t_reach = abs(dv) / acceleration
-    if t_reach >= dt:
+    # Reaching the target within rounding of a full period counts as reaching it, so a
+    # braking speed ends at exactly zero.
+    if t_reach > dt * (1.0 + 1e-9):
         v_new = v + math.copysign(acceleration * dt, dv)
         return v_new, 0.5 * (v + v_new) * dt
     return target, 0.5 * (v + target) * t_reach + target * (dt - t_reach)

@@ -1,0 +1,322 @@
+"""base_driver on the simulated robot: where the base really goes (sim/robot_pose) for goals,
+cmd_vel and bad input, and how well odom follows the ground truth.
+
+One sim_bridge + base_driver pair serves every case (module-scoped); the cases run in file
+order and each starts from wherever the previous one left the robot. The sim renders its
+cameras at 1 Hz only: nothing here looks at images. Waits are in simulated time.
+"""
+
+import math
+import time
+
+from geometry_msgs.msg import PoseStamped, Twist
+from head_kinematics.description import ALL_JOINTS, load_description
+from head_kinematics.ros_utils import sec_to_stamp, stamp_to_sec
+from nav_msgs.msg import Odometry
+import numpy as np
+import pytest
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from support.groundtruth import pose_to_matrix, yaw_of
+from support.rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, wait_for
+from trajectory_msgs.msg import JointTrajectory
+import yaml
+
+pytestmark = pytest.mark.integration
+
+BASE = load_description().base
+with open(CONFIG / 'base_driver.yaml', encoding='utf-8') as _f:
+    PARAMS = yaml.safe_load(_f)['base_driver']['ros__parameters']
+# Parameters the checks below depend on, as the node runs them (file, else node default).
+CMD_VEL_TIMEOUT = PARAMS.get('cmd_vel_timeout', 0.5)
+STOP_DECELERATION = PARAMS.get('stop_deceleration',
+                               BASE.wheel_max_acceleration * 0.5 * BASE.wheel_diameter)
+MAX_GOAL_DISTANCE = PARAMS.get('max_goal_distance', 5.0)
+# "Still": the base moved less than this between two poses (well under the 1 cm / 1 deg
+# resolution the goal checks ask for).
+STILL_M = 2e-4
+STILL_RAD = math.radians(0.02)
+
+
+def relative(a, b):
+    """Pose b in the frame of pose a (4 x 4), both geometry_msgs/Pose."""
+    return np.linalg.inv(pose_to_matrix(a)) @ pose_to_matrix(b)
+
+
+class Rig:
+    def __init__(self):
+        self.domain = new_domain_id()
+        self.sim = NodeProcess('sim_bridge', 'sim_bridge', self.domain,
+                               params={'camera_rate': 1.0})
+        self.driver = NodeProcess('base_driver', 'base_driver', self.domain)
+        self.probe = Probe(self.domain, name='base_driver_probe')
+        p = self.probe
+        self.truth = p.recorder(PoseStamped, 'sim/robot_pose')
+        self.odom = p.recorder(Odometry, 'odom')
+        self.commands = p.recorder(JointTrajectory, 'wheel_controller/joint_trajectory')
+        self.clock = p.recorder(Clock, 'clock', keep=10)
+        self.goal_pub = p.publisher(PoseStamped, 'base_driver/goal')
+        self.cmd_pub = p.publisher(Twist, 'cmd_vel')
+        self.joint_pub = p.publisher(JointState, 'joint_states')
+        for rec in (self.truth, self.odom, self.commands):
+            p.wait_for_publishers(rec, timeout=30.0)
+        for pub in (self.goal_pub, self.cmd_pub):
+            p.wait_for_subscribers(pub, timeout=30.0)
+        self.odom.wait(10, timeout=30.0)
+        self.commands.wait(10, timeout=30.0)
+
+    def close(self):
+        self.probe.close()
+        self.driver.stop()
+        self.sim.stop()
+
+    def now(self):
+        """Simulated time (s) of the newest ground-truth pose."""
+        return stamp_to_sec(self.truth.last().header.stamp)
+
+    def wait_sim(self, duration):
+        end = self.now() + duration
+        wait_for(lambda: self.now() >= end, 10.0 * duration + 10.0, f'{duration} s sim time')
+
+    def wait_still(self, window=0.3, timeout=20.0):
+        """Wait until the base has not moved for ``window`` s of sim time; its pose then."""
+        def still():
+            msgs = self.truth.snapshot()[-200:]
+            t_end = stamp_to_sec(msgs[-1].header.stamp)
+            old = [m for m in msgs if stamp_to_sec(m.header.stamp) <= t_end - window]
+            if not old:
+                return False
+            return moved(old[-1].pose, msgs[-1].pose) == (0, 0)
+        wait_for(still, timeout, 'the base to come to rest')
+        return self.truth.last()
+
+    def goal(self, yaw=0.0, distance=0.0, stamp=None, frame='base_link', position=None,
+             orientation=None):
+        msg = PoseStamped()
+        msg.header.frame_id = frame
+        msg.header.stamp = self.truth.last().header.stamp if stamp is None else stamp
+        msg.pose.position.x = distance
+        if position is not None:
+            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = position
+        q = msg.pose.orientation
+        q.x, q.y, q.z, q.w = orientation or (0.0, 0.0, math.sin(0.5 * yaw),
+                                             math.cos(0.5 * yaw))
+        self.goal_pub.publish(msg)
+
+    def run_goal(self, yaw, distance):
+        """Send a goal, wait until the base has done it; (pose before, pose after)."""
+        before = self.wait_still()
+        self.goal(yaw, distance)
+        self.wait_sim(0.2)
+        return before, self.wait_still()
+
+
+def at_stamp(recorder, stamp, timeout=5.0):
+    """The message of ``recorder`` with exactly this header stamp (odom and sim/robot_pose
+    are both stamped with the joint-state instants)."""
+    found = []
+
+    def look():
+        found[:] = [m for m in recorder.snapshot()[-500:] if m.header.stamp == stamp]
+        return bool(found)
+    wait_for(look, timeout, f'a message stamped {stamp_to_sec(stamp):.4f} s')
+    return found[0]
+
+
+def moved(a, b):
+    """(metres, radians) the base moved between two poses, each zeroed below 'still'."""
+    rel = relative(a, b)
+    dist = float(np.hypot(rel[0, 3], rel[1, 3]))
+    turn = abs(math.atan2(rel[1, 0], rel[0, 0]))
+    return (dist if dist > STILL_M else 0, turn if turn > STILL_RAD else 0)
+
+
+@pytest.fixture(scope='module')
+def rig():
+    r = Rig()
+    yield r
+    r.close()
+
+
+def test_quarter_turn_goal_turns_the_robot_90_degrees(rig):
+    before, after = rig.run_goal(math.radians(90.0), 0.0)
+    turn = math.degrees(yaw_of(after.pose) - yaw_of(before.pose))
+    assert turn == pytest.approx(90.0, abs=1.0)
+    rel = relative(before.pose, after.pose)
+    assert math.hypot(rel[0, 3], rel[1, 3]) < 0.01     # in place
+
+
+def test_one_metre_goal_moves_the_robot_one_metre_ahead(rig):
+    before, after = rig.run_goal(0.0, 1.0)
+    rel = relative(before.pose, after.pose)
+    assert rel[0, 3] == pytest.approx(1.0, abs=0.01)
+    assert abs(rel[1, 3]) < 0.01
+    assert abs(math.degrees(yaw_of(after.pose) - yaw_of(before.pose))) < 1.0
+
+
+def bad_goals():
+    yaw = 0.5
+    q = (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+    return {
+        'nan distance': dict(distance=math.nan, yaw=yaw),
+        'inf quaternion': dict(distance=0.5, orientation=(0.0, 0.0, math.inf, 1.0)),
+        'beyond max_goal_distance': dict(distance=MAX_GOAL_DISTANCE + 0.5),
+        'frame odom': dict(distance=0.5, yaw=yaw, frame='odom'),
+        'empty frame': dict(distance=0.5, yaw=yaw, frame=''),
+        'stamp in the future': dict(distance=0.5, yaw=yaw, future=2.0),
+        'stamp too old': dict(distance=0.5, yaw=yaw, future=-5.0),
+        'zero stamp': dict(distance=0.5, yaw=yaw, stamp=sec_to_stamp(0.0)),
+        'quaternion norm 0.8': dict(distance=0.5, orientation=tuple(0.8 * v for v in q)),
+        'tilted quaternion': dict(distance=0.5, orientation=(math.sin(0.2), 0.0, 0.0,
+                                                             math.cos(0.2))),
+        'sideways offset': dict(position=(0.5, 0.3, 0.0), yaw=yaw),
+    }
+
+
+REASONS = {
+    'nan distance': 'non-finite', 'inf quaternion': 'non-finite',
+    'beyond max_goal_distance': 'max_goal_distance', 'frame odom': "frame_id 'odom'",
+    'empty frame': "frame_id ''", 'stamp in the future': 'in the future',
+    'stamp too old': 'old', 'zero stamp': 'zero stamp', 'quaternion norm 0.8': 'norm',
+    'tilted quaternion': 'tilts', 'sideways offset': 'moves only along x',
+}
+
+
+def assert_nothing_moves(rig, send, reason):
+    rest = rig.wait_still()
+    held = rig.commands.last().points[0].positions
+    mark = len(rig.commands)
+    send()
+    rig.wait_sim(0.3)
+    after = rig.commands.snapshot()[mark:]
+    assert len(after) >= 5, 'the driver stopped streaming set-points'
+    assert all(list(m.points[0].positions) == list(held) for m in after)
+    assert moved(rest.pose, rig.truth.last().pose) == (0, 0)
+    assert rig.driver.alive()
+    wait_for(lambda: reason in rig.driver.output(), 5.0, f'a warning naming {reason!r}')
+
+
+@pytest.mark.parametrize('kind', list(bad_goals()))
+def test_bad_goal_leaves_the_robot_still(rig, kind):
+    args = dict(bad_goals()[kind])
+    future = args.pop('future', None)
+
+    if future is not None and future < 0.0:
+        rig.wait_sim(max(0.0, 0.5 - future - rig.now()))   # a past stamp needs a past
+
+    def send():
+        if future is not None:
+            args['stamp'] = sec_to_stamp(rig.now() + future)
+        rig.goal(**args)
+    assert_nothing_moves(rig, send, REASONS[kind])
+
+
+@pytest.mark.parametrize('value', [math.nan, math.inf])
+def test_bad_cmd_vel_leaves_the_robot_still(rig, value):
+    msg = Twist()
+    msg.linear.x = 0.3
+    msg.angular.z = value
+    assert_nothing_moves(rig, lambda: rig.cmd_pub.publish(msg), 'cmd_vel dropped: non-finite')
+
+
+@pytest.mark.parametrize('kind', ['nan wheel', 'unknown joint', 'short position array'])
+def test_bad_joint_states_leave_the_robot_still(rig, kind):
+    msg = JointState()
+    msg.header.stamp = sec_to_stamp(rig.now() + 0.002)
+    msg.name = list(ALL_JOINTS)
+    msg.position = [0.0] * 8
+    msg.velocity = [0.0] * 8
+    if kind == 'nan wheel':
+        msg.position[6] = math.nan
+        reason = 'non-finite position'
+    elif kind == 'unknown joint':
+        msg.name[7] = 'third_wheel'
+        reason = 'unknown joint names'
+    else:
+        msg.position = [0.0] * 7
+        reason = '7 positions for 8 names'
+    assert_nothing_moves(rig, lambda: rig.joint_pub.publish(msg), reason)
+
+
+def test_goal_resent_every_cycle_is_not_counted_twice(rig):
+    # A controller steering to a fixed spot resends, at 30 Hz, the remaining motion relative to
+    # the base pose at its stamp (which it knows 50 ms late); the base must end on the spot.
+    start = rig.wait_still()
+    start2world = pose_to_matrix(start.pose)
+    heading = math.radians(-45.0)
+    spot = start2world @ np.array([0.6 * math.cos(heading), 0.6 * math.sin(heading), 0.0, 1.0])
+    spot_heading = yaw_of(start.pose) + heading
+    deadline = rig.now() + 4.0
+    while rig.now() < deadline:
+        t_seen = rig.now() - 0.05
+        past = [m for m in rig.truth.snapshot()[-60:] if stamp_to_sec(m.header.stamp) <= t_seen]
+        seen = past[-1]
+        base2world = pose_to_matrix(seen.pose)
+        yaw = math.remainder(spot_heading - yaw_of(seen.pose), 2 * math.pi)
+        local = np.linalg.inv(base2world) @ spot
+        # Rotate first, then the distance along the new heading.
+        distance = local[0] * math.cos(yaw) + local[1] * math.sin(yaw)
+        rig.goal(yaw, distance, stamp=seen.header.stamp)
+        time.sleep(1.0 / 30.0)
+    end = rig.wait_still()
+    p = end.pose.position
+    assert math.hypot(p.x - spot[0], p.y - spot[1]) < 0.01
+    assert math.degrees(abs(math.remainder(yaw_of(end.pose) - spot_heading, 2 * math.pi))) < 1.0
+
+
+def test_odometry_follows_the_ground_truth_over_5m_with_turns(rig):
+    legs = [(0.0, 1.2), (90.0, 1.0), (120.0, 1.3), (-75.0, 0.8), (-150.0, 0.7)]
+    assert sum(d for _, d in legs) == pytest.approx(5.0)
+    start = rig.wait_still()
+    odom0 = at_stamp(rig.odom, start.header.stamp)
+    path = 0.0
+    checked = 0
+    for yaw, distance in legs:
+        _, end = rig.run_goal(math.radians(yaw), distance)
+        path += distance
+        odom = at_stamp(rig.odom, end.header.stamp)
+        est = relative(odom0.pose.pose, odom.pose.pose)
+        true = relative(start.pose, end.pose)
+        error = math.hypot(est[0, 3] - true[0, 3], est[1, 3] - true[1, 3])
+        print(f'after {path:.1f} m: odom off the ground truth by {error * 1e3:.2f} mm')
+        assert error <= 0.02 * path
+        heading_error = math.atan2(est[1, 0], est[0, 0]) - math.atan2(true[1, 0], true[0, 0])
+        assert abs(math.degrees(math.remainder(heading_error, 2 * math.pi))) < 1.0
+        checked += 1
+    assert checked == len(legs)
+    # The odometry message itself: frames and a filled covariance.
+    msg = rig.odom.last()
+    assert (msg.header.frame_id, msg.child_frame_id) == ('odom', 'base_link')
+    cov = np.array(msg.pose.covariance).reshape(6, 6)
+    assert np.all(np.diag(cov) > 0.0) and np.allclose(cov, cov.T)
+
+
+def test_cmd_vel_then_silence_stops_the_robot(rig):
+    speed = 0.5
+    rig.wait_still()
+    msg = Twist()
+    msg.linear.x = speed
+    end = time.monotonic() + 1.5
+    while time.monotonic() < end:
+        rig.cmd_pub.publish(msg)
+        last = stamp_to_sec(rig.clock.last().clock)
+        time.sleep(0.05)
+    rig.wait_sim(2.0)
+    poses = [m for m in rig.truth.snapshot()[-1500:]]
+    t = np.array([stamp_to_sec(m.header.stamp) for m in poses])
+    xy = np.array([(m.pose.position.x, m.pose.position.y) for m in poses])
+    v = np.hypot(*np.gradient(xy, t, axis=0).T)
+    assert np.interp(last, t, v) == pytest.approx(speed, abs=0.02)   # it did run at 0.5 m/s
+    # Not before the timeout: the command holds for cmd_vel_timeout of silence.
+    assert np.interp(last + 0.8 * CMD_VEL_TIMEOUT, t, v) == pytest.approx(speed, abs=0.02)
+    # Then it brakes at stop_deceleration; the wheel servo needs up to speed / its own
+    # acceleration limit more to take up its tracking lag.
+    rim_acceleration = BASE.wheel_max_acceleration * 0.5 * BASE.wheel_diameter
+    bound = CMD_VEL_TIMEOUT + speed / STOP_DECELERATION + speed / rim_acceleration + 0.05
+    moving = t[(t > last) & (v > 0.01)]
+    stopped_at = moving.max() - last
+    print(f'cmd_vel {speed} m/s: at rest {stopped_at:.3f} s after the last command '
+          f'(bound {bound:.3f} s)')
+    assert stopped_at <= bound
+    # And it stays there.
+    assert np.all(v[t > last + bound] < 0.002)

@@ -1,0 +1,164 @@
+"""base_driver without the simulator, on wall time: the test plays ideal wheels (joint_states
+echo the commanded set-points), so it can stop them, which the simulator never does.
+
+Checks the wheel formulas on the commands themselves, the joint_states watchdog, and the
+refusal of bad parameters at start-up.
+"""
+
+import math
+import threading
+
+from geometry_msgs.msg import PoseStamped
+from head_kinematics.description import ALL_JOINTS, load_description
+from head_kinematics.ros_utils import stamp_to_sec
+from nav_msgs.msg import Odometry
+import pytest
+from sensor_msgs.msg import JointState
+from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from trajectory_msgs.msg import JointTrajectory
+
+pytestmark = pytest.mark.integration
+
+BASE = load_description().base
+JOINT_STATE_TIMEOUT = 0.3
+
+
+class Wheels:
+    """joint_states at 100 Hz whose wheel angles are the last commanded set-points."""
+
+    def __init__(self, probe, start=(1.0, -2.0)):
+        self.node = probe.node
+        self.positions = list(start)
+        self.feeding = True
+        self._lock = threading.Lock()
+        self.pub = probe.publisher(JointState, 'joint_states')
+        self.commands = probe.recorder(JointTrajectory, 'wheel_controller/joint_trajectory')
+        self.node.create_subscription(JointTrajectory, 'wheel_controller/joint_trajectory',
+                                      self._on_command, 10)
+        self.node.create_timer(0.01, self._publish)
+
+    def _on_command(self, msg):
+        with self._lock:
+            self.positions = list(msg.points[0].positions)
+
+    def _publish(self):
+        if not self.feeding:
+            return
+        msg = JointState()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.name = list(ALL_JOINTS)
+        with self._lock:
+            msg.position = [0.0] * 6 + self.positions
+        msg.velocity = [0.0] * 8
+        self.pub.publish(msg)
+
+    def setpoints(self):
+        return tuple(self.commands.last().points[0].positions)
+
+
+@pytest.fixture(scope='module')
+def rig():
+    domain = new_domain_id()
+    driver = NodeProcess('base_driver', 'base_driver', domain,
+                         params={'use_sim_time': False,
+                                 'joint_state_timeout': JOINT_STATE_TIMEOUT})
+    probe = Probe(domain, name='base_watchdog_probe')
+    wheels = Wheels(probe)
+    goal = probe.publisher(PoseStamped, 'base_driver/goal')
+    probe.wait_for_subscribers(goal, timeout=30.0)
+    probe.wait_for_publishers(wheels.commands, timeout=30.0)
+    wheels.commands.wait(5, timeout=30.0)
+    yield driver, probe, wheels, goal
+    probe.close()
+    driver.stop()
+
+
+def send_goal(probe, pub, yaw, distance):
+    msg = PoseStamped()
+    msg.header.frame_id = 'base_link'
+    msg.header.stamp = probe.node.get_clock().now().to_msg()
+    msg.pose.position.x = distance
+    msg.pose.orientation.z = math.sin(0.5 * yaw)
+    msg.pose.orientation.w = math.cos(0.5 * yaw)
+    pub.publish(msg)
+
+
+def wait_idle(wheels, quiet=0.3, timeout=20.0):
+    """Wait until the set-points have not changed for ``quiet`` s (wall); return them."""
+    def idle():
+        msgs = wheels.commands.snapshot()[-100:]
+        recent = [m for m, t in zip(msgs, wheels.commands.times[-100:])
+                  if t >= wheels.commands.times[-1] - quiet]
+        return len(recent) >= 5 and all(
+            m.points[0].positions == recent[-1].points[0].positions for m in recent)
+    wait_for(idle, timeout, 'the wheel set-points to settle')
+    return wheels.setpoints()
+
+
+def test_holds_the_wheels_where_they_are_at_start(rig):
+    _, _, wheels, _ = rig
+    assert wheels.setpoints() == pytest.approx((1.0, -2.0))
+
+
+def test_commanded_wheel_angles_follow_the_papers_formulas(rig):
+    _, probe, wheels, goal = rig
+    k = BASE.wheel_separation / BASE.wheel_diameter
+    start = wait_idle(wheels)
+    send_goal(probe, goal, math.radians(90.0), 0.0)
+    wait_for(lambda: wheels.setpoints() != start, 5.0, 'the wheels to start')
+    turned = wait_idle(wheels)
+    assert turned[0] - start[0] == pytest.approx(-k * math.pi / 2, abs=1e-9)
+    assert turned[1] - start[1] == pytest.approx(k * math.pi / 2, abs=1e-9)
+    send_goal(probe, goal, 0.0, 0.5)
+    wait_for(lambda: wheels.setpoints() != turned, 5.0, 'the wheels to start')
+    driven = wait_idle(wheels)
+    straight = 2.0 * 0.5 / BASE.wheel_diameter
+    assert driven[0] - turned[0] == pytest.approx(straight, abs=1e-9)
+    assert driven[1] - turned[1] == pytest.approx(straight, abs=1e-9)
+
+
+def test_watchdog_stops_the_wheels_when_joint_states_stop(rig):
+    driver, probe, wheels, goal = rig
+    start = wait_idle(wheels)
+    send_goal(probe, goal, 0.0, 3.0)
+    wait_for(lambda: wheels.setpoints()[0] > start[0] + 2.0, 10.0, 'the base to get going')
+    wheels.feeding = False
+    held = wait_idle(wheels, timeout=10.0)
+    straight = 2.0 * 3.0 / BASE.wheel_diameter
+    assert held[0] - start[0] < straight - 1.0      # stopped well short of the goal
+    wait_for(lambda: 'joint_states stale' in driver.output(), 5.0, 'the stale warning')
+    # While stale, goals are refused and nothing moves.
+    send_goal(probe, goal, 1.0, 0.0)
+    wait_for(lambda: 'goal dropped: joint_states stale' in driver.output(), 5.0,
+             'the refusal')
+    assert wait_idle(wheels) == held
+    # Readings again: the driver takes goals again, from where the wheels are.
+    wheels.feeding = True
+    wait_for(lambda: 'joint_states fresh again' in driver.output(), 5.0, 'the recovery')
+    send_goal(probe, goal, 0.0, 0.2)
+    wait_for(lambda: wheels.setpoints() != held, 5.0, 'the wheels to start again')
+    resumed = wait_idle(wheels)
+    assert resumed[0] - held[0] == pytest.approx(2.0 * 0.2 / BASE.wheel_diameter, abs=1e-6)
+    assert driver.alive()
+
+
+def test_odometry_is_published_from_the_joint_states(rig):
+    _, probe, wheels, _ = rig
+    rec = probe.recorder(Odometry, 'odom')
+    msg = rec.wait(3, timeout=10.0)
+    assert msg.header.frame_id == 'odom' and msg.child_frame_id == 'base_link'
+    assert stamp_to_sec(msg.header.stamp) > 0.0
+
+
+@pytest.mark.parametrize('name, value', [('max_linear_velocity', 3.0),
+                                         ('cmd_vel_timeout', -1.0),
+                                         ('yaw_acceleration', 7.0)])
+def test_bad_parameter_is_refused_at_start(name, value):
+    proc = NodeProcess('base_driver', 'base_driver', new_domain_id(), params={name: value})
+    try:
+        proc.proc.wait(30.0)
+        out = proc.output()
+    finally:
+        code = proc.stop()
+    assert code == 2, out
+    assert name in out, out

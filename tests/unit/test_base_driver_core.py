@@ -1,0 +1,311 @@
+"""The driver logic against lagging wheels: goals, resends, stops, cmd_vel, bad input, watchdog.
+
+The wheels here follow the set-points with a first-order lag (time constant 0.1 s), so what
+the driver measures trails what it commands, as on the real servos.
+"""
+
+import math
+
+from base_driver.diff_drive import DiffDrive, limits_from_base, MotionLimits
+from base_driver.driver import BaseDriverCore, DriverSettings, GOAL, IDLE, parse_goal, STOP
+from base_driver.odometry import arc_step, quaternion_from_yaw
+from head_kinematics.description import load_description
+import numpy as np
+import pytest
+
+BASE = load_description().base
+DRIVE = DiffDrive.from_base(BASE)
+BOUNDS = {k: v for k, (v, _) in limits_from_base(BASE).items()}
+LIMITS = MotionLimits(BOUNDS['linear_velocity'], 1.0, 1.5, 2.5, BOUNDS['stop_deceleration'])
+SETTINGS = DriverSettings()
+TICK = 0.02          # driver period, s
+READING = 0.01       # joint_states period, s
+LAG = 0.1            # wheel time constant, s
+
+
+class Rig:
+    """A driver, lagging ideal wheels (no slip) and the true base pose they roll."""
+
+    def __init__(self, t0=100.0):
+        self.core = BaseDriverCore(DRIVE, LIMITS, BASE.wheel_max_velocity, SETTINGS)
+        self.t = t0
+        self.wheels = np.array([3.0, -1.0])      # wheels need not start at zero
+        self.setpoints = self.wheels.copy()
+        self.pose = (0.0, 0.0, 0.0)
+        self.readings = True
+        self.commands = []
+        self.run(0.1)
+
+    def run(self, duration, every_tick=None):
+        for _ in range(int(round(duration / READING))):
+            step = (self.setpoints - self.wheels) * (1.0 - math.exp(-READING / LAG))
+            self.pose = arc_step(*self.pose, *DRIVE.body_increments(*step))
+            self.wheels = self.wheels + step
+            self.t = round(self.t + READING, 9)
+            if self.readings:
+                assert self.core.on_joint_state(self.t, self.t, *self.wheels) is None
+            if round(self.t / TICK, 6).is_integer():
+                if every_tick:
+                    every_tick(self)
+                out = self.core.tick(self.t)
+                if out is not None:
+                    self.setpoints = np.array(out.setpoints)
+                    self.commands.append((self.t, *out.setpoints, self.core.linear,
+                                          self.core.angular))
+
+    def goal(self, yaw, distance, stamp=None):
+        return self.core.on_goal(self.t, self.t if stamp is None else stamp, yaw, distance)
+
+    def settle(self, duration=3.0):
+        self.run(duration)
+        return self.pose
+
+
+def test_quarter_turn_goal_moves_the_wheels_by_the_papers_angles():
+    rig = Rig()
+    start = rig.setpoints.copy()
+    assert rig.goal(math.pi / 2, 0.0) == (True, 'new')
+    rig.settle(3.0)
+    assert rig.core.mode == IDLE
+    left, right = DRIVE.wheel_angles_for_rotation(math.pi / 2)
+    assert rig.setpoints - start == pytest.approx([left, right], abs=1e-9)
+    assert rig.pose[2] == pytest.approx(math.pi / 2, abs=1e-4)
+    assert math.hypot(rig.pose[0], rig.pose[1]) < 1e-6
+
+
+def test_straight_goal_moves_both_wheels_by_2l_over_dw():
+    rig = Rig()
+    start = rig.setpoints.copy()
+    rig.goal(0.0, 1.0)
+    rig.settle(4.0)
+    angle = DRIVE.wheel_angles_for_straight(1.0)[0]
+    assert rig.setpoints - start == pytest.approx([angle, angle], abs=1e-9)
+    assert rig.pose == pytest.approx((1.0, 0.0, 0.0), abs=1e-4)
+
+
+def test_rotate_then_drive_ends_on_the_goal():
+    rig = Rig()
+    rig.goal(math.radians(-60.0), 0.8)
+    rig.settle(5.0)
+    heading = math.radians(-60.0)
+    assert rig.pose == pytest.approx((0.8 * math.cos(heading), 0.8 * math.sin(heading),
+                                      heading), abs=1e-3)
+
+
+def test_resending_the_goal_every_cycle_does_not_double_count():
+    # A controller that knows where the goal is resends, every 1/30 s, the remaining motion
+    # relative to the base pose at its stamp (with 50 ms of latency).
+    goal_heading = math.radians(50.0)
+    goal_xy = 1.5 * np.array([math.cos(goal_heading), math.sin(goal_heading)])
+    rig = Rig()
+    history = []
+
+    def resend(r):
+        history.append((r.t, r.pose))
+        if len(history) < 4 or round(r.t * 30) % 1:
+            return
+        stamp, (x, y, theta) = history[-3]
+        if theta < goal_heading - 1e-3:
+            yaw, distance = goal_heading - theta, float(np.linalg.norm(goal_xy - (x, y)))
+        else:
+            yaw, distance = goal_heading - theta, float(
+                np.dot(goal_xy - (x, y), (math.cos(goal_heading), math.sin(goal_heading))))
+        accepted, _ = r.core.on_goal(r.t, stamp, yaw, distance)
+        assert accepted
+
+    first = float(np.linalg.norm(goal_xy))
+    rig.goal(goal_heading, first)
+    rig.run(6.0, every_tick=resend)
+    rig.settle(2.0)
+    assert rig.pose[2] == pytest.approx(goal_heading, abs=1e-4)
+    assert float(np.linalg.norm(rig.pose[:2] - goal_xy)) < 1e-3
+
+
+def test_newer_goal_mid_motion_keeps_the_commanded_velocity_continuous():
+    rig = Rig()
+    rig.goal(0.0, 2.0)
+    rig.run(1.0)
+    rig.goal(0.0, 0.5)        # relative to here: shorter than the running goal
+    rig.settle(4.0)
+    v = np.array(rig.commands)[:, 3]
+    assert np.max(np.abs(np.diff(v))) <= LIMITS.linear_acceleration * TICK + 1e-9
+    # It went on from here, not from where the first goal started.
+    assert rig.pose[0] > 0.5
+
+
+def test_goal_within_the_deadband_does_not_move_the_base():
+    rig = Rig()
+    before = rig.setpoints.copy()
+    assert rig.goal(0.5 * SETTINGS.goal_yaw_deadband, 0.0) == (True, 'unchanged')
+    assert rig.goal(0.0, 0.5 * SETTINGS.goal_distance_deadband) == (True, 'unchanged')
+    rig.run(1.0)
+    assert np.array_equal(rig.setpoints, before)
+
+
+def test_zero_goal_stops_and_holds():
+    rig = Rig()
+    rig.goal(0.0, 3.0)
+    rig.run(1.5)
+    assert rig.goal(0.0, 0.0) == (True, 'stop')
+    rig.run(1.0)
+    assert rig.core.mode == IDLE
+    held = rig.setpoints.copy()
+    rig.run(1.0)
+    assert np.array_equal(rig.setpoints, held)
+    assert rig.pose[0] < 3.0 - 0.5
+
+
+def test_cmd_vel_runs_then_stops_after_the_timeout():
+    rig = Rig()
+    sent = []
+
+    def command(r):
+        if r.t < 101.2:
+            sent.append(r.t)
+            assert r.core.on_cmd_vel(r.t, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0))[0]
+
+    rig.run(1.1, every_tick=command)
+    assert rig.core.linear == pytest.approx(0.5)
+    rig.run(2.0)
+    c = np.array(rig.commands)
+    last = sent[-1]
+    moving = c[c[:, 3] != 0.0, 0]
+    stop_time = 0.5 / LIMITS.stop_deceleration
+    assert moving.max() <= last + SETTINGS.cmd_vel_timeout + stop_time + TICK
+    assert moving.max() >= last + SETTINGS.cmd_vel_timeout   # not before the timeout
+    assert rig.core.mode == IDLE
+
+
+def test_newest_source_wins():
+    rig = Rig()
+    rig.goal(math.pi, 0.0)
+    rig.run(0.3)
+    assert rig.core.on_cmd_vel(rig.t, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))[0]
+    assert rig.core.target is None
+    rig.run(0.3)
+    # The turn was abandoned: the base braked within the limits and came to rest.
+    assert rig.core.angular == 0.0
+    assert 0.0 < rig.pose[2] < math.pi / 2
+    rig.core.on_cmd_vel(rig.t, (0.3, 0.0, 0.0), (0.0, 0.0, 0.0))
+    rig.run(0.2)
+    assert rig.goal(0.0, 0.0) == (True, 'stop')
+    assert rig.core.velocity_target == (0.0, 0.0)
+    assert rig.core.mode == STOP
+
+
+def test_cmd_vel_is_clamped_and_reported():
+    rig = Rig()
+    accepted, note = rig.core.on_cmd_vel(rig.t, (5.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    assert accepted and 'clamped' in note
+    assert rig.core.velocity_target[0] == pytest.approx(LIMITS.linear_velocity)
+
+
+def goal_pose(x=0.0, y=0.0, z=0.0, yaw=0.0, q=None, frame='base_link'):
+    return frame, (x, y, z), q if q is not None else quaternion_from_yaw(yaw)
+
+
+def test_parse_goal_reads_yaw_and_distance():
+    assert parse_goal(*goal_pose(x=1.5, yaw=0.7), SETTINGS) == pytest.approx((0.7, 1.5))
+    assert parse_goal(*goal_pose(x=-0.4, yaw=-3.0), SETTINGS) == pytest.approx((-3.0, -0.4))
+
+
+@pytest.mark.parametrize('pose, reason', [
+    (goal_pose(x=math.nan), 'non-finite'),
+    (goal_pose(yaw=0.3, q=(0.0, 0.0, math.inf, 1.0)), 'non-finite'),
+    (goal_pose(x=SETTINGS.max_goal_distance + 0.1), 'max_goal_distance'),
+    (goal_pose(x=1.0, frame='odom'), 'frame_id'),
+    (goal_pose(x=1.0, frame=''), 'frame_id'),
+    (goal_pose(q=(0.0, 0.0, 0.0, 0.9)), 'norm'),
+    (goal_pose(q=(0.0, 0.0, 0.0, 0.0)), 'norm'),
+    (goal_pose(q=(math.sin(0.1), 0.0, 0.0, math.cos(0.1))), 'tilts'),
+    (goal_pose(x=1.0, y=0.2), 'moves only along x'),
+])
+def test_bad_goal_is_refused(pose, reason):
+    with pytest.raises(ValueError, match=reason):
+        parse_goal(*pose, SETTINGS)
+
+
+@pytest.mark.parametrize('stamp_offset, reason', [
+    (SETTINGS.max_future_stamp + 0.05, 'future'),
+    (-SETTINGS.goal_max_age - 0.05, 'old'),
+    (None, 'zero stamp'),
+])
+def test_goal_with_an_implausible_stamp_moves_nothing(stamp_offset, reason):
+    rig = Rig()
+    before = rig.setpoints.copy()
+    stamp = 0.0 if stamp_offset is None else rig.t + stamp_offset
+    accepted, text = rig.goal(1.0, 1.0, stamp=stamp)
+    assert not accepted and reason in text
+    rig.run(1.0)
+    assert np.array_equal(rig.setpoints, before)
+
+
+def test_goal_older_than_the_odometry_is_refused():
+    rig = Rig()        # 0.1 s of odometry so far
+    accepted, text = rig.goal(1.0, 0.0, stamp=rig.t - 0.5)
+    assert not accepted and 'history' in text
+
+
+def test_bad_cmd_vel_moves_nothing():
+    rig = Rig()
+    before = rig.setpoints.copy()
+    assert rig.core.on_cmd_vel(rig.t, (math.nan, 0, 0), (0, 0, 0)) == (False, 'non-finite value')
+    assert not rig.core.on_cmd_vel(rig.t, (0.5, 0, 0), (0, 0, 0), stamp=rig.t - 1.0)[0]
+    assert not rig.core.on_cmd_vel(rig.t, (0.5, 0, 0), (0, 0, 0), stamp=rig.t + 1.0)[0]
+    rig.run(1.0)
+    assert np.array_equal(rig.setpoints, before)
+
+
+def test_bad_joint_states_are_dropped():
+    rig = Rig()
+    core = rig.core
+    assert 'future' in core.on_joint_state(rig.t, rig.t + 1.0, 0.0, 0.0)
+    assert 'old' in core.on_joint_state(rig.t, rig.t - 1.0, 0.0, 0.0)
+    assert 'not newer' in core.on_joint_state(rig.t, rig.t, 0.0, 0.0)
+    assert 'non-finite' in core.on_joint_state(rig.t, rig.t + 0.001, math.nan, 0.0)
+    assert core.odometry.pose == pytest.approx((0.0, 0.0, 0.0))
+
+
+def test_no_commands_before_the_first_joint_states():
+    core = BaseDriverCore(DRIVE, LIMITS, BASE.wheel_max_velocity, SETTINGS)
+    assert core.tick(5.0) is None
+    assert core.on_goal(5.0, 5.0, 1.0, 0.0) == (False, 'no joint_states yet')
+    assert not core.on_cmd_vel(5.0, (0.1, 0, 0), (0, 0, 0))[0]
+    assert core.on_joint_state(5.0, 5.0, 2.0, -3.0) is None
+    assert core.tick(5.02).setpoints == (2.0, -3.0)    # holds the wheels where they are
+
+
+def test_watchdog_stops_the_base_when_joint_states_stop():
+    rig = Rig()
+    rig.goal(0.0, 3.0)
+    rig.run(1.0)
+    rig.readings = False
+    events = []
+    for _ in range(100):
+        rig.t = round(rig.t + TICK, 9)
+        out = rig.core.tick(rig.t)
+        events += out.events
+        rig.setpoints = np.array(out.setpoints)
+    assert any(level == 'warn' and 'stale' in text for level, text in events)
+    assert rig.core.linear == 0.0 and rig.core.mode == IDLE
+    held = rig.setpoints.copy()
+    assert rig.core.tick(rig.t + TICK).setpoints == tuple(held)
+    assert rig.core.on_goal(rig.t, rig.t, 0.5, 0.0) == (False, 'joint_states stale')
+    assert not rig.core.on_cmd_vel(rig.t, (0.2, 0, 0), (0, 0, 0))[0]
+    # Fresh readings again: commands are taken again.
+    rig.readings = True
+    rig.run(0.2)
+    assert rig.goal(0.5, 0.0) == (True, 'new')
+    assert rig.core.mode == GOAL
+
+
+def test_clock_restart_starts_over():
+    rig = Rig(t0=50.0)
+    rig.goal(0.0, 1.0)
+    rig.run(0.5)
+    # A simulator reset: time restarts near zero, the wheels are back at zero.
+    core = rig.core
+    assert core.tick(0.02) is None
+    assert core.on_joint_state(0.03, 0.03, 0.0, 0.0) is None
+    out = core.tick(0.04)
+    assert out.setpoints == (0.0, 0.0) and core.mode == IDLE
