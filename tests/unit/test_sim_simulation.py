@@ -173,3 +173,12 @@ def test_floor_layer_depth_and_horizon():
     assert np.all(rgb[:167] == SKY_RGB) and rgb[200:].std() > 10.0
     red = (rgb[:, :, 0].astype(int) > 90) & (rgb[:, :, 1] < 0.3 * rgb[:, :, 0])
     assert not red.any()
+
+
+def test_inconsistent_settings_are_refused_up_front():
+    with pytest.raises(ValueError, match='physics_rate'):
+        Simulation(DESC, physics_rate=100.0, joint_state_rate=120.0)
+    # Step parameters are checked at start-up even when another scenario runs first.
+    with pytest.raises(ValueError, match='jump_max'):
+        Simulation(DESC, scenario='static',
+                   scenario_params={'step': {'jump_min': 0.5, 'jump_max': 0.2}})

@@ -25,8 +25,8 @@ from trajectory_msgs.msg import JointTrajectory
 
 from head_kinematics.description import HEAD_JOINTS, WHEEL_JOINTS
 from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter, image_from_array,
-                                       parse_trajectory_point, run_node, SENSOR_PUB_QOS,
-                                       sec_to_stamp)
+                                       ParameterValueError, parse_trajectory_point, run_node,
+                                       SENSOR_PUB_QOS, sec_to_stamp)
 
 from .scenarios import SCENARIOS
 from .simulation import Pacer, RateMeter, Simulation
@@ -42,15 +42,10 @@ class SimBridgeNode(Node):
     def __init__(self, **kwargs):
         super().__init__('sim_bridge', **kwargs)
         p = self._declare_parameters()
-        self.sim = Simulation(
-            physics_rate=p['physics_rate'], camera_rate=p['camera_rate'],
-            joint_state_rate=p['joint_state_rate'], clock_rate=p['clock_rate'],
-            target_type=p['target_type'], scenario=p['scenario'],
-            scenario_params={
-                'orbit': {'lead_in': p['orbit_lead_in']},
-                'step': {'distance': p['step_distance'], 'jump_min': p['step_jump_min'],
-                         'jump_max': p['step_jump_max'], 'period': p['step_period'],
-                         'max_angle': p['step_max_angle'], 'seed': p['step_seed']}})
+        try:
+            self.sim = self._make_simulation(p)
+        except ValueError as exc:  # parameters valid one by one but not together
+            raise ParameterValueError(str(exc)) from None
         self.wheel_target_window = p['wheel_target_window']
         self.stats_period = p['stats_period']
         self._pacer = Pacer(p['real_time_factor'])
@@ -85,6 +80,19 @@ class SimBridgeNode(Node):
             f'simulating at {p["physics_rate"]:g} Hz physics, cameras {p["camera_rate"]:g} Hz, '
             f'joint states {p["joint_state_rate"]:g} Hz, real-time factor '
             f'{p["real_time_factor"]:g}, scenario {p["scenario"]!r}, target {p["target_type"]!r}')
+
+    @staticmethod
+    def _make_simulation(p):
+        """The simulation the parameters ``p`` describe (``ValueError`` if inconsistent)."""
+        return Simulation(
+            physics_rate=p['physics_rate'], camera_rate=p['camera_rate'],
+            joint_state_rate=p['joint_state_rate'], clock_rate=p['clock_rate'],
+            target_type=p['target_type'], scenario=p['scenario'],
+            scenario_params={
+                'orbit': {'lead_in': p['orbit_lead_in']},
+                'step': {'distance': p['step_distance'], 'jump_min': p['step_jump_min'],
+                         'jump_max': p['step_jump_max'], 'period': p['step_period'],
+                         'max_angle': p['step_max_angle'], 'seed': p['step_seed']}})
 
     # -- parameters --------------------------------------------------------------------------
 

@@ -85,6 +85,11 @@ class Simulation:
         self.world = SimWorld(self.description, dt=self.dt, target_type=target_type)
         self.stepper = StepperBank.from_description(self.description, HEAD_JOINTS)
         self.scenario_params = {k: dict(v) for k, v in (scenario_params or {}).items()}
+        unknown = set(self.scenario_params) - set(SCENARIOS)
+        if unknown:
+            raise ValueError(f'parameters for unknown scenarios {sorted(unknown)}')
+        for name in SCENARIOS:  # refuse bad parameters now, not at a later switch
+            make_scenario(name, **self.scenario_params.get(name, {}))
         self._step_index = 0
         self.time = 0.0
         self._override = None
