@@ -20,11 +20,13 @@ stereo_perception:
     pair_tolerance: 0.002           # [s] left/right stamps of one pair
     joint_buffer_duration: 2.0      # [s] joint-state history kept
     max_joint_lag: 0.1              # [s] images may wait this long for the joint state after them
+    max_joint_gap: 0.1              # [s] largest joint-state interval interpolated across
     max_reprojection_error: 2.0     # [px]
     min_depth: 0.05                 # [m] in front of both cameras
     use_border_detections: false
     joint_offsets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [rad] deliberately wrong model when non-zero
     publish_debug_images: false
+    reliable_images: false          # true: reliable image subscriptions (reliable publishers only)
     max_stamp_age: 1.0              # [s]
     max_stamp_lead: 0.5             # [s]
     warning_period: 2.0             # [s]

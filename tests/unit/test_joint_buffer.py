@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from head_kinematics.description import HEAD_JOINTS
-from head_kinematics.joint_buffer import EMPTY, JointBuffer, TOO_NEW, TOO_OLD
+from head_kinematics.joint_buffer import EMPTY, GAP, JointBuffer, TOO_NEW, TOO_OLD
 
 NAMES = ('a', 'b')
 
@@ -43,6 +43,18 @@ def test_reasons_empty_too_old_too_new_name_the_numbers():
     new = buf.lookup(5.2)
     assert not new.ok and new.reason == TOO_NEW
     assert '0.100 s newer' in new.message and '0.020 s allowed' in new.message
+
+
+def test_interpolation_across_lost_samples_is_refused_beyond_max_gap():
+    buf = JointBuffer(NAMES, max_gap=0.05)
+    buf.add(1.00, [0.0, 0.0])
+    buf.add(1.04, [0.4, 0.0])
+    buf.add(1.50, [5.0, 0.0])
+    np.testing.assert_allclose(buf.lookup(1.02).positions, [0.2, 0.0])
+    got = buf.lookup(1.2)
+    assert not got.ok and got.reason == GAP and got.gap == pytest.approx(0.46)
+    assert 'gap 0.460 s' in got.message
+    np.testing.assert_array_equal(buf.lookup(1.5).positions, [5.0, 0.0])  # a sample itself
 
 
 def test_short_extrapolation_uses_the_newest_velocity_or_holds():
@@ -127,6 +139,7 @@ def test_bad_samples_are_refused_and_leave_the_buffer_unchanged(positions, match
     ({'names': NAMES, 'duration': 0.0}, 'duration'),
     ({'names': NAMES, 'max_extrapolation': -1.0}, 'max_extrapolation'),
     ({'names': NAMES, 'max_samples': 1}, 'max_samples'),
+    ({'names': NAMES, 'max_gap': 0.0}, 'max_gap'),
 ])
 def test_bad_construction_is_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):

@@ -114,6 +114,19 @@ def test_images_older_than_the_joint_buffer_are_dropped():
     assert out.reason == pl.IMAGE_TOO_OLD and 'older' in out.message
 
 
+def test_images_between_joint_states_too_far_apart_are_dropped():
+    # Joint states were lost for 0.4 s: a straight line across says nothing about a sweep.
+    p = perception(max_joint_gap=0.1)
+    p.add_joint_state(7.0, joints(Q0))
+    p.add_joint_state(7.4, joints(Q1))
+    (out,) = feed(p, 7.2, render(Q0))
+    assert out.reason == pl.JOINT_STATE_GAP and 'gap 0.400 s' in out.message
+    # The same when the pair first waited for the joint state after it.
+    assert feed(p, 7.45, render(Q0)) == []
+    (out,) = p.add_joint_state(7.7, joints(Q1))
+    assert out.reason == pl.JOINT_STATE_GAP and out.stamp == 7.45
+
+
 def test_no_joint_state_yet():
     (out,) = feed(perception(), 1.0, render(Q0))
     assert out.reason == pl.NO_JOINT_STATE

@@ -11,7 +11,9 @@ stamp) or fails with an explicit reason:
 * ``EMPTY``: nothing stored yet;
 * ``TOO_OLD``: the stamp lies before the oldest stored sample (the buffer forgot it);
 * ``TOO_NEW``: the stamp lies after the newest sample by more than ``max_extrapolation``
-  seconds (the joint states are stale relative to the measurement).
+  seconds (the joint states are stale relative to the measurement);
+* ``GAP``: the two samples around the stamp are more than ``max_gap`` seconds apart (joint
+  states were lost there, so a straight line between them says little).
 
 A stamp after the newest sample but within ``max_extrapolation`` is answered by extrapolating
 with the newest sample's velocity where it is known (finite), else by holding its position.
@@ -23,11 +25,12 @@ import math
 
 import numpy as np
 
-__all__ = ['JointBuffer', 'JointLookup', 'EMPTY', 'TOO_OLD', 'TOO_NEW']
+__all__ = ['JointBuffer', 'JointLookup', 'EMPTY', 'TOO_OLD', 'TOO_NEW', 'GAP']
 
 EMPTY = 'empty'
 TOO_OLD = 'too_old'
 TOO_NEW = 'too_new'
+GAP = 'gap'
 
 
 @dataclass(frozen=True)
@@ -35,8 +38,8 @@ class JointLookup:
     """Result of :meth:`JointBuffer.lookup`.
 
     ``positions`` (rad, in the buffer's joint order) is None when the lookup failed; then
-    ``reason`` is one of ``EMPTY``, ``TOO_OLD``, ``TOO_NEW`` and ``message`` explains it with
-    numbers. ``gap`` is the time (s) between the two samples used (0 for an exact hit or an
+    ``reason`` is one of ``EMPTY``, ``TOO_OLD``, ``TOO_NEW``, ``GAP`` and ``message`` explains
+    it with numbers. ``gap`` is the time (s) between the two samples used (0 for an exact hit or an
     extrapolation), a measure of how good the interpolation can be.
     """
 
@@ -64,9 +67,12 @@ class JointBuffer:
         Seconds a lookup may lie after the newest sample (>= 0); later stamps are ``TOO_NEW``.
     max_samples : int
         Hard cap on stored samples, whatever their rate (> 1).
+    max_gap : float
+        Largest time (s) between the two samples a lookup interpolates between (> 0).
     """
 
-    def __init__(self, names, duration=2.0, max_extrapolation=0.02, max_samples=2000):
+    def __init__(self, names, duration=2.0, max_extrapolation=0.02, max_samples=2000,
+                 max_gap=math.inf):
         self.names = tuple(names)
         if not self.names:
             raise ValueError('names must not be empty')
@@ -77,11 +83,14 @@ class JointBuffer:
         if not (math.isfinite(max_extrapolation) and max_extrapolation >= 0.0):
             raise ValueError('max_extrapolation must be a non-negative number of seconds, got '
                              f'{max_extrapolation!r}')
+        if not (max_gap > 0.0):
+            raise ValueError(f'max_gap must be a positive number of seconds, got {max_gap!r}')
         if int(max_samples) < 2:
             raise ValueError(f'max_samples must be at least 2, got {max_samples!r}')
         self.duration = float(duration)
         self.max_extrapolation = float(max_extrapolation)
         self.max_samples = int(max_samples)
+        self.max_gap = float(max_gap)
         self._stamps = []
         self._positions = []
         self._velocities = []
@@ -188,6 +197,10 @@ class JointBuffer:
         if self._stamps[i] == stamp:
             return JointLookup(self._positions[i].copy())
         t0, t1 = self._stamps[i - 1], self._stamps[i]
+        if t1 - t0 > self.max_gap:
+            return JointLookup(None, GAP, f'no joint state between {t0:.3f} s and {t1:.3f} s '
+                               f'around stamp {stamp:.3f} s (gap {t1 - t0:.3f} s, at most '
+                               f'{self.max_gap:.3f} s allowed)', gap=t1 - t0)
         w = (stamp - t0) / (t1 - t0)
         pos = (1.0 - w) * self._positions[i - 1] + w * self._positions[i]
         return JointLookup(pos, gap=t1 - t0)

@@ -26,7 +26,7 @@ import cv2
 import numpy as np
 
 from head_kinematics.description import HEAD_JOINTS
-from head_kinematics.joint_buffer import EMPTY, JointBuffer, TOO_NEW, TOO_OLD
+from head_kinematics.joint_buffer import EMPTY, GAP, JointBuffer, TOO_NEW, TOO_OLD
 from head_kinematics.robot_model import HeadModel
 from head_kinematics.transforms import invert_transform, transform_point
 
@@ -47,6 +47,7 @@ __all__ = [
     'NO_JOINT_STATE',
     'IMAGE_TOO_OLD',
     'JOINT_STATE_STALE',
+    'JOINT_STATE_GAP',
     'NOT_SEEN',
     'LEFT_ONLY',
     'RIGHT_ONLY',
@@ -65,6 +66,7 @@ ENCODING = 'encoding'
 NO_JOINT_STATE = 'no_joint_state'
 IMAGE_TOO_OLD = 'image_older_than_joint_buffer'
 JOINT_STATE_STALE = 'joint_state_stale'
+JOINT_STATE_GAP = 'joint_state_gap'
 NOT_SEEN = 'not_seen'
 LEFT_ONLY = 'left_only'
 RIGHT_ONLY = 'right_only'
@@ -196,6 +198,9 @@ class StereoPerception:
     max_joint_lag : float
         A pair may be newer than the newest joint state by at most this (s): it then waits for
         the joint state after it; newer pairs are dropped as stale.
+    max_joint_gap : float
+        Largest time (s) between the two joint states interpolated between; a pair whose
+        stamp falls in a longer gap (lost joint states) is dropped.
     max_reprojection_error : float
         Reject a point whose reprojection error exceeds this in either image (px).
     min_depth : float
@@ -207,11 +212,12 @@ class StereoPerception:
     """
 
     def __init__(self, detector, model=None, output_frame='base_link', pair_tolerance=0.002,
-                 joint_buffer_duration=2.0, max_joint_lag=0.1, max_reprojection_error=2.0,
-                 min_depth=0.05, use_border_detections=False, keep_images=False):
+                 joint_buffer_duration=2.0, max_joint_lag=0.1, max_joint_gap=0.1,
+                 max_reprojection_error=2.0, min_depth=0.05, use_border_detections=False,
+                 keep_images=False):
         if output_frame not in OUTPUT_FRAMES:
             raise ValueError(f'output_frame must be one of {OUTPUT_FRAMES}, got {output_frame!r}')
-        for name, value in (('max_joint_lag', max_joint_lag),
+        for name, value in (('max_joint_lag', max_joint_lag), ('max_joint_gap', max_joint_gap),
                             ('max_reprojection_error', max_reprojection_error),
                             ('min_depth', min_depth)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
@@ -225,7 +231,7 @@ class StereoPerception:
         self.use_border_detections = bool(use_border_detections)
         self.keep_images = bool(keep_images)
         self.buffer = JointBuffer(HEAD_JOINTS, duration=joint_buffer_duration,
-                                  max_extrapolation=0.0)
+                                  max_extrapolation=0.0, max_gap=max(max_joint_gap, 1e-9))
         self.pairer = StereoPairer(pair_tolerance)
         self.intrinsics = {side: None for side in SIDES}
         self.camera_frames = {side: self.model.camera[side].frame for side in SIDES}
@@ -346,9 +352,13 @@ class StereoPerception:
     def _triangulate(self, stamp, left, right, lookup=None):
         if lookup is None:
             lookup = self.buffer.lookup(stamp)
-            if not lookup.ok:
-                return self._outcome(stamp, left, right, reason=IMAGE_TOO_OLD,
-                                     message=lookup.message)
+        if lookup.reason == GAP:
+            return self._outcome(stamp, left, right, reason=JOINT_STATE_GAP,
+                                 message=f'joint states lost around the images: '
+                                 f'{lookup.message}', joint_gap=lookup.gap)
+        if not lookup.ok:
+            return self._outcome(stamp, left, right, reason=IMAGE_TOO_OLD,
+                                 message=lookup.message)
         q = lookup.positions
         links = self.model.link_transforms(q)
         poses = [links[self.camera_frames[s]] for s in SIDES]

@@ -51,6 +51,7 @@ class StereoPerceptionNode(Node):
             detector, model=HeadModel(joint_offsets=p['joint_offsets']),
             output_frame=p['output_frame'], pair_tolerance=p['pair_tolerance'],
             joint_buffer_duration=p['joint_buffer_duration'], max_joint_lag=p['max_joint_lag'],
+            max_joint_gap=p['max_joint_gap'],
             max_reprojection_error=p['max_reprojection_error'], min_depth=p['min_depth'],
             use_border_detections=p['use_border_detections'],
             keep_images=p['publish_debug_images'])
@@ -67,13 +68,14 @@ class StereoPerceptionNode(Node):
         self._subs = [
             self.create_subscription(JointState, 'joint_states', self._on_joint_state,
                                      SENSOR_SUB_QOS)]
+        camera_qos = COMMAND_QOS if p['reliable_images'] else SENSOR_SUB_QOS
         for side in SIDES:
             self._subs.append(self.create_subscription(
                 Image, f'stereo/{side}/image_raw',
-                lambda msg, s=side: self._on_image(s, msg), SENSOR_SUB_QOS))
+                lambda msg, s=side: self._on_image(s, msg), camera_qos))
             self._subs.append(self.create_subscription(
                 CameraInfo, f'stereo/{side}/camera_info',
-                lambda msg, s=side: self._on_camera_info(s, msg), SENSOR_SUB_QOS))
+                lambda msg, s=side: self._on_camera_info(s, msg), camera_qos))
         self.get_logger().info(
             f'detector {p["detector"]}, output frame {p["output_frame"]}, joint offsets '
             f'{list(p["joint_offsets"])} rad')
@@ -117,6 +119,10 @@ class StereoPerceptionNode(Node):
         p['max_joint_lag'] = d('max_joint_lag', 0.1, 'How far the newest joint state may lag '
                                'behind the images (they wait for it); more is dropped as stale',
                                unit='s', min_value=0.0, max_value=2.0)
+        p['max_joint_gap'] = d('max_joint_gap', 0.1, 'Largest interval between the two joint '
+                               'states interpolated at the stamp of the images; a longer one '
+                               '(lost joint states) is dropped', unit='s', min_value=0.001,
+                               max_value=2.0)
         p['max_reprojection_error'] = d('max_reprojection_error', 2.0, 'Reject a 3D point '
                                         'whose reprojection error exceeds this in either image',
                                         unit='px', min_value=0.01, max_value=1000.0)
@@ -134,6 +140,10 @@ class StereoPerceptionNode(Node):
                                       f'({", ".join(HEAD_JOINTS)})')
         p['publish_debug_images'] = d('publish_debug_images', False, 'Publish annotated images '
                                       'on stereo/<side>/debug_image')
+        p['reliable_images'] = d('reliable_images', False, 'Subscribe to images and camera_info '
+                                 'with reliable QoS instead of the sensor-data profile: no '
+                                 'image lost to a best-effort transport, but only reliable '
+                                 'publishers match')
         p['max_stamp_age'] = d('max_stamp_age', 1.0, 'Drop inputs stamped longer ago than this '
                                '(node clock)', unit='s', min_value=0.01, max_value=60.0)
         p['max_stamp_lead'] = d('max_stamp_lead', 0.5, 'Drop inputs stamped further in the '
