@@ -64,6 +64,8 @@ FIXATION_DIVERGING = 'diverging'
 FIXATION_TOO_FAR = 'too_far'
 FIXATION_SKEW = 'skew'
 
+_BOTTOM = [0.0, 0.0, 0.0, 1.0]
+
 # Rotation about coordinate axis k mixes these two columns (i, j): i' = c i + s j, j' = c j - s i.
 _AXIS_PAIRS = {0: (1, 2), 1: (2, 0), 2: (0, 1)}
 
@@ -111,6 +113,11 @@ class _Link:
         self.t = tuple((k, float(v)) for k, v in enumerate(xyz) if v != 0.0)
         R_origin = np.asarray(R_origin, dtype=float)
         self.fixed = None if np.array_equal(R_origin, np.eye(3)) else _sparse_columns(R_origin)
+        # A signed permutation (the usual optical-frame rotation) only picks and negates.
+        self.permutation = None
+        if self.fixed is not None and all(len(c) == 1 and abs(c[0][1]) == 1.0
+                                          for c in self.fixed):
+            self.permutation = tuple((c[0][0], c[0][1] > 0.0) for c in self.fixed)
         self.pair = None
         self.general = None
         self.axis = None
@@ -137,22 +144,31 @@ def _sparse_columns(M):
 
 
 def _translate(R, p, t):
-    for r in range(3):
+    r0, r1, r2 = R
+    if len(t) == 1:
+        ((k, v),) = t
+        p[0] = p[0] + r0[k] * v
+        p[1] = p[1] + r1[k] * v
+        p[2] = p[2] + r2[k] * v
+        return
+    for r, row in enumerate(R):
         acc = p[r]
-        row = R[r]
         for k, v in t:
             acc = acc + row[k] * v
         p[r] = acc
 
 
-def _multiply_fixed(R, columns):
-    for r in range(3):
-        row = R[r]
+def _multiply_fixed(R, link):
+    if link.permutation is not None:
+        for r, row in enumerate(R):
+            R[r] = [row[k] if positive else -row[k] for k, positive in link.permutation]
+        return
+    for r, row in enumerate(R):
         new = []
-        for terms in columns:
+        for terms in link.fixed:
             acc = None
             for k, v in terms:
-                term = row[k] if v == 1.0 else (-row[k] if v == -1.0 else row[k] * v)
+                term = row[k] * v
                 acc = term if acc is None else acc + term
             new.append(0.0 if acc is None else acc)
         R[r] = new
@@ -163,7 +179,7 @@ def _advance_origin(link, R, p):
     if link.t:
         _translate(R, p, link.t)
     if link.fixed is not None:
-        _multiply_fixed(R, link.fixed)
+        _multiply_fixed(R, link)
 
 
 def _rotate(link, R, angle, trig):
@@ -173,10 +189,16 @@ def _rotate(link, R, angle, trig):
         if link.sign < 0.0:
             s = -s
         i, j = link.pair
-        for row in R:
-            a, b = row[i], row[j]
-            row[i] = c * a + s * b
-            row[j] = c * b - s * a
+        r0, r1, r2 = R
+        a, b = r0[i], r0[j]
+        r0[i] = c * a + s * b
+        r0[j] = c * b - s * a
+        a, b = r1[i], r1[j]
+        r1[i] = c * a + s * b
+        r1[j] = c * b - s * a
+        a, b = r2[i], r2[j]
+        r2[i] = c * a + s * b
+        r2[j] = c * b - s * a
     elif link.general is not None:
         A, B, C = link.general
         c, s = trig.cos(angle), trig.sin(angle)
@@ -360,6 +382,11 @@ class HeadModel:
     def _angles(self, q):
         """Checked joint angles with the model's offsets, as floats (6,) or arrays (N,)."""
         # Offsets are read on every call: callers may change them on a live model.
+        q = np.asarray(q, dtype=float)
+        if q.shape == (6,):
+            a = (q + self.joint_offsets).tolist()
+            if all(map(math.isfinite, a)):
+                return a
         q = check_head_joints(q) + self.joint_offsets
         return q.tolist() if q.ndim == 1 else list(q.T)
 
@@ -417,12 +444,10 @@ class HeadModel:
             both = self.camera_poses_batch(q, base_yaw)
             return both[:, 0], both[:, 1]
         _, cams = self._chain(a, float(base_yaw), math)
-        out = []
-        for side in SIDES:
-            R, p = cams[side]
-            out.append(np.array([R[0] + [p[0]], R[1] + [p[1]], R[2] + [p[2]],
-                                 [0.0, 0.0, 0.0, 1.0]]))
-        return out[0], out[1]
+        (Rl, pl), (Rr, pr) = cams['left'], cams['right']
+        both = np.array([[Rl[0] + [pl[0]], Rl[1] + [pl[1]], Rl[2] + [pl[2]], _BOTTOM],
+                         [Rr[0] + [pr[0]], Rr[1] + [pr[1]], Rr[2] + [pr[2]], _BOTTOM]])
+        return both[0], both[1]
 
     def camera_poses_batch(self, Q, base_yaw=None):
         """Optical frames of both cameras for many configurations at once.
