@@ -1,0 +1,165 @@
+"""A crash in the middle of an approach: stereo_perception is killed while the base drives.
+
+The approach scenario puts the target 2.2 m away, 35 deg to the left: outside both cameras'
+view (+-29.7 deg) at the home pose. As in paper 002's experiment (the target starts 20 deg from
+the head), the test first turns the neck 15 deg to the left; the gaze controller takes it from
+there. ``target_timeout`` is set short (0.4 s) so the base stops well before its goal.
+
+The base must stop within ``target_timeout`` (plus the braking time from the speed it had
+reached, at ``stop_deceleration``) and stay stopped short of its goal; once stereo_perception
+is started again the target is tracked again: target points and head commands flow and the
+target sits near its desired pixel in both rendered images (ground truth).
+"""
+
+import math
+
+from geometry_msgs.msg import PointStamped, PoseStamped
+import numpy as np
+import pytest
+from rcl_interfaces.srv import GetParameters
+from rclpy.qos import qos_profile_sensor_data
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from support.groundtruth import image_errors, true_pixels
+from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+pytestmark = pytest.mark.integration
+
+STILL = 0.02         # m/s: the base counts as stopped below this
+MARGIN = 0.3         # s: the loss check period, a few wheel set-points, the pose sampling
+BRAKING_FRACTION = 0.8  # the wheel servos' ramp rounds the braking off below stop_deceleration
+CENTRE = (199.5, 149.5)
+HEAD = ['neck_pan', 'neck_tilt', 'left_eye_pan', 'left_eye_tilt', 'right_eye_pan',
+        'right_eye_tilt']
+
+
+def sec(stamp):
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def parameter(probe, node, name):
+    """A parameter value of another node, through its get_parameters service."""
+    client = probe.client(GetParameters, f'/{node}/get_parameters')
+    value = probe.call(client, GetParameters.Request(names=[name])).values[0]
+    return value.double_value
+
+
+def track(poses):
+    """(t, x, y) arrays of PoseStamped messages."""
+    t = np.array([sec(m.header.stamp) for m in poses])
+    xy = np.array([[m.pose.position.x, m.pose.position.y] for m in poses])
+    return t, xy
+
+
+def speeds(t, xy):
+    """Speed (m/s) between consecutive poses, at their later stamp."""
+    dt = np.diff(t)
+    keep = dt > 1e-6
+    v = np.linalg.norm(np.diff(xy, axis=0), axis=1)[keep] / dt[keep]
+    return t[1:][keep], v
+
+
+def look_left(neck_pan):
+    """A head command: the neck turned by ``neck_pan`` (rad), eyes and tilt at home."""
+    msg = JointTrajectory(joint_names=HEAD)
+    msg.points = [JointTrajectoryPoint(positions=[neck_pan, 0.0, 0.0, 0.0, 0.0, 0.0])]
+    return msg
+
+
+def test_base_stops_when_perception_dies_and_tracking_resumes_after_restart():
+    domain = new_domain_id()
+    probe = Probe(domain, name='crash_probe')
+    procs = {
+        'sim_bridge': NodeProcess('sim_bridge', 'sim_bridge', domain,
+                                  params={'scenario': 'approach'}),
+        'stereo_perception': NodeProcess('stereo_perception', 'stereo_perception', domain),
+        'gaze_controller': NodeProcess('gaze_controller', 'gaze_controller', domain,
+                                       params={'eye_policy': 'symmetric',
+                                               'target_timeout': 0.4}),
+        'base_driver': NodeProcess('base_driver', 'base_driver', domain),
+    }
+    try:
+        clock = probe.recorder(Clock, 'clock', keep=10)
+        robot = probe.recorder(PoseStamped, 'sim/robot_pose')
+        target = probe.recorder(PoseStamped, 'sim/target_pose', keep=200)
+        joints = probe.recorder(JointState, 'joint_states', qos_profile_sensor_data, keep=600)
+        points = probe.recorder(PointStamped, 'target/point')
+        commands = probe.recorder(JointTrajectory, 'head_controller/joint_trajectory')
+        for rec in (clock, robot, target, joints, points, commands):
+            probe.wait_for_publishers(rec, timeout=40.0)
+        head = probe.publisher(JointTrajectory, 'head_controller/joint_trajectory')
+        probe.wait_for_subscribers(head, 1)
+        head.publish(look_left(math.radians(15.0)))
+        points.wait(3, timeout=40.0)
+        timeout = parameter(probe, 'gaze_controller', 'target_timeout')
+        decel = parameter(probe, 'base_driver', 'stop_deceleration')
+        assert timeout > 0 and decel > 0
+
+        reply = probe.call(probe.client(Trigger, 'gaze_controller/approach'), Trigger.Request())
+        assert reply.success, reply.message
+        start = np.array([robot.last().pose.position.x, robot.last().pose.position.y])
+
+        def driving():
+            p = robot.last().pose.position
+            return np.hypot(p.x - start[0], p.y - start[1]) > 0.10
+        wait_for(driving, 60.0, 'the base to drive toward the target')
+
+        # -- the crash ------------------------------------------------------------------------
+        procs['stereo_perception'].kill()
+        t_kill = sec(clock.last().clock)
+        t_kill_pose = sec(robot.last().header.stamp)
+        t_kill = min(t_kill, t_kill_pose)
+        # The base may speed up until the loss is noticed; it then brakes from that speed.
+        wait_for(lambda: sec(clock.last().clock) > t_kill + timeout + 3.0, 60.0,
+                 'sim time well past target_timeout')
+        assert all(p.alive() for n, p in procs.items() if n != 'stereo_perception')
+        t, xy = track(robot.snapshot())
+        ts, v = speeds(t, xy)
+        window = (ts > t_kill) & (ts < t_kill + timeout + MARGIN)
+        v_peak = float(v[window].max())
+        braking = v_peak / (BRAKING_FRACTION * decel)
+        deadline = t_kill + timeout + braking + MARGIN
+        after = ts > deadline
+        assert after.any()
+        assert v[after].max() < STILL, (
+            f'the base still moved at {v[after].max():.3f} m/s {timeout:.2f} s (target_timeout)'
+            f' + {braking:.2f} s braking from {v_peak:.2f} m/s + {MARGIN} s after '
+            'stereo_perception died')
+        # it stopped because of the loss, not because it arrived
+        p_t = target.last().pose.position
+        gap = math.hypot(p_t.x - xy[-1, 0], p_t.y - xy[-1, 1])
+        assert gap > 0.8, f'the base reached the target ({gap:.2f} m) before the crash counted'
+
+        # -- the restart ----------------------------------------------------------------------
+        n_points, t_restart = len(points), sec(clock.last().clock)
+        procs['stereo_perception'] = NodeProcess('stereo_perception', 'stereo_perception',
+                                                 domain)
+        wait_for(lambda: len(points) >= n_points + 10, 60.0, 'target points after the restart')
+        assert sec(points.last().header.stamp) > t_restart
+        wait_for(lambda: any(sec(c.header.stamp) > t_restart + 0.5
+                             for c in commands.snapshot()[-5:]), 30.0,
+                 'head commands after the restart')
+        # tracking: the target near its desired pixel (symmetric pose) in both images
+        t_check = sec(clock.last().clock) + 1.0
+        wait_for(lambda: sec(clock.last().clock) > t_check, 30.0, 'one more second')
+        js = [m for m in joints.snapshot() if len(m.name) == 8]
+        poses, targets = robot.snapshot(), target.snapshot()
+        errors = []
+        for msg in js[-60:]:
+            stamp = sec(msg.header.stamp)
+            rp = min(poses, key=lambda m: abs(sec(m.header.stamp) - stamp))
+            tp = min(targets, key=lambda m: abs(sec(m.header.stamp) - stamp))
+            left, right = true_pixels(tp, rp, msg)
+            err, _ = image_errors(np.array([left]), np.array([right]), 'symmetric', CENTRE)
+            errors.append(err[0])
+        errors = np.abs(np.array(errors))
+        assert np.all(np.isfinite(errors)), 'target behind a camera after the restart'
+        assert errors[:, [0, 2]].max() <= 25.0, f'u error after the restart {errors.max(0)}'
+        assert errors[:, [1, 3]].max() <= 10.0, f'v error after the restart {errors.max(0)}'
+        assert all(p.alive() for p in procs.values())
+    finally:
+        for p in procs.values():
+            p.stop()
+        probe.close()
