@@ -169,3 +169,13 @@ def test_bad_joint_states_are_dropped_and_the_node_keeps_running(graph):
     assert node.alive()
     wait_for(lambda: 'joint state dropped: non-finite position' in node.output(), TIMEOUT,
              'the drop warning')
+
+
+def test_an_invalid_parameter_is_refused_at_start_up():
+    proc = NodeProcess('head_kinematics', 'head_state_publisher', new_domain_id(),
+                       params={'max_fixation_distance': -1.0}, name='head_state_publisher')
+    wait_for(lambda: not proc.alive(), TIMEOUT, 'the node to refuse its parameter')
+    code = proc.stop()
+    out = proc.log_path.read_text(errors='replace')
+    assert code == 2, out
+    assert 'max_fixation_distance' in out and '-1.0' in out

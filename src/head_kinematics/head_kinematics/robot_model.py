@@ -304,7 +304,12 @@ class VergeSolution:
 
 
 class HeadModel:
-    """Forward kinematics of both cameras of the reference robot, from one description.
+    """Kinematics of both cameras of the reference robot, from one description.
+
+    Forward kinematics (:meth:`camera_poses`, :meth:`camera_poses_batch`,
+    :meth:`link_transforms`), the gaze state (:meth:`gaze_state`, :meth:`fixation_point`), the
+    virtual mechanism of paper 001 (:meth:`vm_tips`, :meth:`vm_jacobian`,
+    :meth:`vm_eye_jacobian`, :meth:`vm_lengths`) and the fixation IK (:meth:`verge_eyes`).
 
     Parameters
     ----------
