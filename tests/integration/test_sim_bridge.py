@@ -43,20 +43,28 @@ class Bridge:
         self.robot = probe.recorder(PoseStamped, 'sim/robot_pose')
         self.target = probe.recorder(PoseStamped, 'sim/target_pose')
         self.stats = probe.recorder(DiagnosticArray, 'sim/stats')
-        self.images = {s: probe.recorder(Image, f'stereo/{s}/image_raw', keep=30)
-                       for s in ('left', 'right')}
-        self.infos = {s: probe.recorder(CameraInfo, f'stereo/{s}/camera_info', keep=30)
-                      for s in ('left', 'right')}
         self.head = probe.publisher(JointTrajectory, 'head_controller/joint_trajectory')
         self.wheels = probe.publisher(JointTrajectory, 'wheel_controller/joint_trajectory')
         self.set_target = probe.publisher(PoseStamped, 'sim/set_target_pose')
         self.reset_client = probe.client(Trigger, 'sim_bridge/reset')
         self.param_client = probe.client(SetParameters, 'sim_bridge/set_parameters')
-        for rec in (self.joints, self.clock, self.robot, self.target, self.stats,
-                    *self.images.values(), *self.infos.values()):
+        for rec in (self.joints, self.clock, self.robot, self.target, self.stats):
             probe.wait_for_publishers(rec, timeout=30.0)
         for pub in (self.head, self.wheels, self.set_target):
             probe.wait_for_subscribers(pub, timeout=30.0)
+
+    def subscribe_images(self):
+        """Record both cameras' images and infos (heavy: only while a test needs them)."""
+        self.images = {s: self.probe.recorder(Image, f'stereo/{s}/image_raw', keep=30)
+                       for s in ('left', 'right')}
+        self.infos = {s: self.probe.recorder(CameraInfo, f'stereo/{s}/camera_info', keep=30)
+                      for s in ('left', 'right')}
+        for rec in (*self.images.values(), *self.infos.values()):
+            self.probe.wait_for_publishers(rec, timeout=30.0)
+
+    def unsubscribe_images(self):
+        for rec in (*self.images.values(), *self.infos.values()):
+            self.probe.node.destroy_subscription(rec.subscription)
 
     def close(self):
         self.probe.close()
@@ -124,17 +132,26 @@ def bridge():
 
 def test_topics_stamps_and_camera_geometry(bridge):
     bridge.reset()
+    bridge.subscribe_images()
+    try:
+        check_topics(bridge)
+    finally:
+        bridge.unsubscribe_images()
+
+
+def check_topics(bridge):
     wait_for(lambda: len(bridge.images['right']) >= 5 and len(bridge.stats) >= 1, 20.0,
              'images and stats')
     js = bridge.joints.last()
     assert list(js.name) == list(ALL_JOINTS)
     assert len(js.position) == len(js.velocity) == 8
     # Both images and both camera infos of a pair carry one stamp, the render instant.
-    stamps = {k: {stamp_to_sec(m.header.stamp) for m in rec.snapshot()}
-              for k, rec in (('li', bridge.images['left']), ('ri', bridge.images['right']),
-                             ('lc', bridge.infos['left']), ('rc', bridge.infos['right']))}
-    common = stamps['li'] & stamps['ri'] & stamps['lc'] & stamps['rc']
-    assert len(common) >= 3
+    def common_stamps():
+        sets = [{stamp_to_sec(m.header.stamp) for m in rec.snapshot()} for rec in (
+            bridge.images['left'], bridge.images['right'], bridge.infos['left'],
+            bridge.infos['right'])]
+        return set.intersection(*sets)
+    wait_for(lambda: len(common_stamps()) >= 3, 20.0, 'stereo pairs with their infos')
     for side in ('left', 'right'):
         info = bridge.infos[side].last()
         cam = DESC.cameras[side]
@@ -147,15 +164,23 @@ def test_topics_stamps_and_camera_geometry(bridge):
         img = bridge.images[side].last()
         assert (img.encoding, img.width, img.height) == ('rgb8', 400, 300)
         assert img.header.frame_id == cam.frame
-    # The red sphere sits within 1 px of its true projection at the image instant.
+    # The red sphere sits within 1 px of its true projection (the scene is still, so the
+    # ground truth of the nearest recorded instant serves when a sample was not received).
+    images = bridge.images['left'].snapshot()
+    newest = stamp_to_sec(images[-1].header.stamp)
+    for rec in (bridge.joints, bridge.robot, bridge.target):
+        wait_for(lambda: stamp_to_sec(rec.last().header.stamp) >= newest, 10.0,
+                 'ground truth of the image instants')
     joints = bridge.joints.snapshot()
     robots, targets = bridge.robot.snapshot(), bridge.target.snapshot()
-    checked = 0
-    for img in bridge.images['left'].snapshot()[-5:]:
+    checked = same_instant = 0
+    for img in images:
         t = stamp_to_sec(img.header.stamp)
         js = groundtruth.nearest(joints, t)
-        if abs(stamp_to_sec(js.header.stamp) - t) > 1e-9:
-            continue  # joint states of this instant not recorded (before the reset)
+        gap = abs(stamp_to_sec(js.header.stamp) - t)
+        if gap > 0.05:
+            continue  # before the reset
+        same_instant += gap < 1e-9  # a joint state at every image instant
         truth, _ = groundtruth.true_pixels(groundtruth.nearest(targets, t),
                                            groundtruth.nearest(robots, t), js)
         rgb = array_from_image(img).astype(int)
@@ -165,7 +190,7 @@ def test_topics_stamps_and_camera_geometry(bridge):
         assert len(xs) > 20
         assert np.hypot(xs.mean() - truth[0], ys.mean() - truth[1]) < 1.0
         checked += 1
-    assert checked >= 3
+    assert checked >= 3 and same_instant >= 1
     # The clock runs with the stamps; stats report what was achieved.
     assert bridge.sim_time() >= stamp_to_sec(joints[-1].header.stamp) - 0.05
     keys = {kv.key: kv.value for kv in bridge.stats.last().status[0].values}
@@ -187,9 +212,13 @@ def test_eye_saccade_time_steps_and_speed(bridge):
     expected = move_duration(final, math.radians(200.0), math.radians(2000.0))
     # From the last sample at rest to the first on target: the profile's time plus at most
     # one sample period and one control (physics) period; never faster than the profile
-    # (less the last half step, which rounding reports early).
-    assert expected - JOINT_PERIOD - math.sqrt(STEP / math.radians(2000.0)) <= duration
-    assert duration <= expected + JOINT_PERIOD + PHYSICS_DT
+    # (less the first and last half steps, which rounding hides / reports early). Should
+    # the probe have missed samples around the start or the end, the bound grows by them.
+    half_step = math.sqrt(STEP / math.radians(2000.0))
+    missed = (stamps[still[-1] + 1] - stamps[still[-1]] - JOINT_PERIOD) + (
+        stamps[arrived[0]] - stamps[arrived[0] - 1] - JOINT_PERIOD)
+    assert expected - JOINT_PERIOD - half_step <= duration
+    assert duration <= expected + JOINT_PERIOD + PHYSICS_DT + missed + 1e-6
     # Whole steps; never more than 200 deg/s between samples (one step of rounding allowed).
     np.testing.assert_allclose(pos[:, :6] / STEP, np.round(pos[:, :6] / STEP), atol=1e-6)
     dq, dt = np.abs(np.diff(eye)), np.diff(stamps)
