@@ -17,6 +17,7 @@ demo still writes what it recorded and exits with status 1.
 import argparse
 from datetime import datetime, timezone
 import json
+import math
 import os
 from pathlib import Path
 import platform
@@ -36,7 +37,7 @@ __all__ = ['main', 'SCENARIO_DURATION', 'wait_until_ready', 'machine_description
 
 #: Default simulated duration of each scenario (s): orbit = 2 s lead-in + 200 deg at 10 deg/s
 #: + settling; approach = turn + 1.6 m drive + stop; step = four 3 s holds.
-SCENARIO_DURATION = {'orbit': 24.0, 'approach': 14.0, 'static': 6.0, 'step': 12.5}
+SCENARIO_DURATION = {'orbit': 24.0, 'approach': 10.0, 'static': 6.0, 'step': 12.5}
 
 
 def parse_args(argv=None):
@@ -203,6 +204,36 @@ def _bar(fraction, width=30):
     return '#' * n + '-' * (width - n)
 
 
+#: The approach target stands 35 deg to the left, outside both cameras' view (+-29.7 deg) at
+#: the home pose. Paper 002's experiment starts with the target 20 deg from the head, i.e. the
+#: neck turned 15 deg toward it; the demo does the same before asking for the approach.
+APPROACH_NECK_PAN = math.radians(15.0)
+
+
+def _start_approach(client, recorder, term, timeout=20.0):
+    """Turn the neck toward the approach target, wait until it is seen, call approach."""
+    from std_srvs.srv import Trigger
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    pub = client.node.create_publisher(JointTrajectory, '/head_controller/joint_trajectory', 10)
+    deadline = time.monotonic() + timeout
+    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    msg = JointTrajectory(joint_names=['neck_pan', 'neck_tilt', 'left_eye_pan', 'left_eye_tilt',
+                                       'right_eye_pan', 'right_eye_tilt'])
+    msg.points = [JointTrajectoryPoint(positions=[APPROACH_NECK_PAN, 0.0, 0.0, 0.0, 0.0, 0.0])]
+    pub.publish(msg)
+    term.say(f'[demo] approach: neck turned {math.degrees(APPROACH_NECK_PAN):.0f} deg toward '
+             'the target (as in paper 002)')
+    while recorder.counts.get('/target/point', 0) < 1:
+        recorder.discover()
+        if time.monotonic() > deadline:
+            return 'the target was never seen'
+        time.sleep(0.05)
+    response = client.call('/gaze_controller/approach', Trigger)
+    term.say(f'[demo] gaze_controller/approach: {response.message}')
+    return None if response.success else f'gaze_controller/approach: {response.message}'
+
+
 def _params(args):
     from launcher.suite import parse_assignment
     params = {'sim_bridge': {'scenario': args.scenario},
@@ -273,8 +304,7 @@ def main(argv=None):
         if problem is None:
             t_start = client.sim_time
             if args.scenario == 'approach':
-                response = client.call('/gaze_controller/approach', Trigger)
-                term.say(f'[demo] gaze_controller/approach: {response.message}')
+                problem = _start_approach(client, recorder, term)
             wall0, sim0 = time.monotonic(), t_start
             last_discover = 0.0
             while True:
