@@ -8,6 +8,7 @@ fixation, with the same answer within 1e-6 rad.
 """
 
 import json
+import os
 from pathlib import Path
 import sys
 import time
@@ -28,13 +29,17 @@ IK_AGREEMENT_RAD = 1e-6
 
 
 def best_time(fn, number, repeat=5):
-    """Best (least disturbed) mean seconds per call of ``fn`` over ``repeat`` runs."""
+    """Best (least disturbed) mean CPU seconds per call of ``fn`` over ``repeat`` runs.
+
+    CPU time of this process, not wall time: the machine is shared, and time spent waiting
+    for a core says nothing about the code.
+    """
     best = float('inf')
     for _ in range(repeat):
-        start = time.perf_counter()
+        start = time.process_time()
         for _ in range(number):
             fn()
-        best = min(best, (time.perf_counter() - start) / number)
+        best = min(best, (time.process_time() - start) / number)
     return best
 
 
@@ -97,9 +102,14 @@ def run(n_targets=100, batch=2000):
             model.verge_eyes(t, *neck)
 
     fig['verge_ik_us'] = best_time(all_ik, 1, repeat=5) * us / len(pairs)
-    start = time.perf_counter()
+    start = time.process_time()
     ls = [least_squares_verge(model, t, neck) for t, neck in pairs]
-    fig['least_squares_us'] = (time.perf_counter() - start) * us / len(pairs)
+    fig['least_squares_us'] = (time.process_time() - start) * us / len(pairs)
+    wall = time.perf_counter()
+    for _ in range(200):
+        model.camera_poses(q)
+    fig['fk_single_wall_us'] = (time.perf_counter() - wall) * us / 200
+    fig['load_average_1min'] = os.getloadavg()[0]
     fig['ik_targets'] = len(pairs)
     fig['ik_vs_least_squares_max_diff_rad'] = float(np.max(np.abs(np.array(ik) - np.array(ls))))
     fig['ik_speedup'] = fig['least_squares_us'] / fig['verge_ik_us']
@@ -126,6 +136,8 @@ def main():
          f'<= {FK_SINGLE_TARGET_US:g} us', fig['fk_single_ok']),
         ('FK both cameras, single call with base yaw', f'{fig["fk_single_yaw_us"]:.1f} us', '',
          None),
+        (f'FK single call, wall clock (load average {fig["load_average_1min"]:.1f})',
+         f'{fig["fk_single_wall_us"]:.1f} us', '', None),
         (f'FK both cameras, batch of {fig["fk_batch_size"]}, per configuration',
          f'{fig["fk_batch_us_per_config"]:.2f} us', f'<= {FK_BATCH_TARGET_US:g} us',
          fig['fk_batch_ok']),
@@ -147,6 +159,7 @@ def main():
          f'{fig["generalized_version_ik_us"]:.1f} us', '', None),
     ]
     width = max(len(r[0]) for r in rows)
+    print('CPU time per call of this process (the machine is shared)')
     print(f'{"measurement":<{width}}  {"value":>12}  {"target":>12}  ok')
     for name, value, target, ok in rows:
         mark = '' if ok is None else ('yes' if ok else 'NO')
