@@ -121,15 +121,20 @@ def bench_node(seconds=12.0, domain=None):
                                                                                start[1]),
         'joint_states_per_s': (end[4] - start[4]) / wall,
         'node_cpu_cores': (end[5] - start[5]) / wall,
+        # CPU the node needs per simulated second: what RTF 1 costs, whatever the load.
+        'node_cpu_s_per_sim_s': (end[5] - start[5]) / (end[1] - start[1]),
         'node_reported': {k: float(np.mean(v)) for k, v in reported.items()},
     }
 
 
 def run(seconds=12.0):
     """All figures of this benchmark as a dict (see the module docstring)."""
-    figures = {'benchmark': 'sim_bridge'}
+    figures = {'benchmark': 'sim_bridge', 'cpu_count': os.cpu_count(),
+               'load_average_1min_before': os.getloadavg()[0]}
     figures.update(bench_render())
     figures.update(bench_node(seconds))
+    # The machine is shared: figures in wall time fall when other processes hold the cores.
+    figures['load_average_1min_after'] = os.getloadavg()[0]
     return figures
 
 
@@ -145,6 +150,9 @@ def main(argv=None):
     print(f'achieved real-time factor: {figures["real_time_factor"]:.3f} with 30 Hz stereo and '
           f'{figures["joint_states_per_s"]:.0f} joint states/s; node CPU '
           f'{figures["node_cpu_cores"]:.2f} cores')
+    print(f'node CPU per simulated second: {figures["node_cpu_s_per_sim_s"]:.2f} s; load '
+          f'average {figures["load_average_1min_before"]:.2f} -> '
+          f'{figures["load_average_1min_after"]:.2f} on {figures["cpu_count"]} cores')
     print(f'node-reported: {figures["node_reported"]}')
     print(json.dumps(figures))
     return figures
