@@ -8,7 +8,8 @@ Two detectors, chosen by the node parameter ``detector``:
 
 * :class:`ColorBlobDetector` (``'color_blob'``): pixels inside an HSV box (hue range in
   degrees, wrapping through 0 deg for red), the largest connected blob, holes filled, centroid
-  from the blob's image moments. Default: the saturated red sphere of ``robot.md``.
+  from the blob's image moments; a half-resolution pass first limits the work to where the
+  colour is. Default: the saturated red sphere of ``robot.md``.
 * :class:`CheckerboardDetector` (``'checkerboard'``): ``cv2.findChessboardCorners`` and
   ``cv2.cornerSubPix`` on the inner corners; the target point is the board centre, mapped
   through the homography fitted to all corners (exact under perspective, unlike their mean).
@@ -104,30 +105,42 @@ class ColorBlobDetector:
         self.saturation_min = _fraction(saturation_min, 'saturation_min')
         self.value_min = _fraction(value_min, 'value_min')
         self.min_area = float(min_area)
-        self._lut = self._hue_table()
+        self._ranges = self._hsv_ranges()
 
-    def _hue_table(self):
-        # OpenCV's 8-bit hue is deg / 2 in [0, 180); a lookup table handles the wrap-around
-        # and keeps the per-image work to cvtColor + LUT + comparisons.
-        hue_deg = np.arange(256) * 2.0
+    def _hsv_ranges(self):
+        # OpenCV's 8-bit hue is deg / 2 in [0, 180). A range through 0 deg is two boxes.
+        lo_sv = (int(math.ceil(255 * self.saturation_min)), int(math.ceil(255 * self.value_min)))
+        h_lo = int(math.ceil(self.hue_min / 2.0))
+        h_hi = min(int(math.floor(self.hue_max / 2.0)), 179)
         if self.hue_min <= self.hue_max:
-            ok = (hue_deg >= self.hue_min) & (hue_deg <= self.hue_max)
+            spans = [(h_lo, h_hi)]
         else:
-            ok = (hue_deg >= self.hue_min) | (hue_deg <= self.hue_max)
-        ok[180:] = False
-        return np.where(ok, 255, 0).astype(np.uint8)
+            spans = [(h_lo, 179), (0, h_hi)]
+        return [((a, *lo_sv), (b, 255, 255)) for a, b in spans if a <= b]
 
     def mask(self, image):
         """Binary mask (H, W) uint8 {0, 255} of the pixels of the target's colour."""
-        hsv = cv2.cvtColor(check_rgb(image), cv2.COLOR_RGB2HSV)
-        hue_ok = cv2.LUT(hsv[:, :, 0], self._lut)
-        sv_ok = cv2.inRange(hsv, (0, int(math.ceil(255 * self.saturation_min)),
-                                  int(math.ceil(255 * self.value_min))), (255, 255, 255))
-        return cv2.bitwise_and(hue_ok, sv_ok)
+        hsv = cv2.cvtColor(np.ascontiguousarray(check_rgb(image)), cv2.COLOR_RGB2HSV)
+        out = np.zeros(hsv.shape[:2], np.uint8)
+        for lo, hi in self._ranges:
+            out |= cv2.inRange(hsv, lo, hi)
+        return out
 
     def detect(self, image):
-        """The target's :class:`Detection` in an RGB image, or None when it is absent."""
-        mask = self.mask(image)
+        """The target's :class:`Detection` in an RGB image, or None when it is absent.
+
+        A first pass on every second pixel and row finds where the colour is; the full-
+        resolution pass then covers only that region (a blob thinner than 2 px can be missed).
+        """
+        image = check_rgb(image)
+        height, width = image.shape[:2]
+        coarse = cv2.findNonZero(self.mask(image[::2, ::2]))
+        if coarse is None:
+            return None
+        cx, cy, cw, ch = cv2.boundingRect(coarse)
+        x0, y0 = max(2 * cx - 2, 0), max(2 * cy - 2, 0)
+        x1, y1 = min(2 * (cx + cw) + 2, width), min(2 * (cy + ch) + 2, height)
+        mask = self.mask(image[y0:y1, x0:x1])
         count, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
         if count < 2:
             return None
@@ -141,10 +154,10 @@ class ColorBlobDetector:
         contours, _ = cv2.findContours(blob, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         filled = np.zeros_like(blob)
         cv2.drawContours(filled, contours, -1, 1, thickness=cv2.FILLED)
+        x, y = x + x0, y + y0
         m = cv2.moments(filled, binaryImage=True)
         if m['m00'] <= 0.0:
             return None
-        height, width = mask.shape
         border = x == 0 or y == 0 or x + w == width or y + h == height
         return Detection(u=x + m['m10'] / m['m00'], v=y + m['m01'] / m['m00'],
                          area=float(m['m00']), touches_border=bool(border),
