@@ -118,8 +118,9 @@ class NodeProcess:
         return self.proc.returncode
 
     def output(self):
-        """Everything the process printed so far."""
-        self._log.flush()
+        """Everything the process printed so far (also after :meth:`stop`)."""
+        if not self._log.closed:
+            self._log.flush()
         return self.log_path.read_text(errors='replace')
 
 
