@@ -178,13 +178,11 @@ class Simulation:
 
     def step(self):
         """Advance one physics step; returns the :class:`Due` publications of the new instant."""
-        # The head joints are where the steppers were at the start of the step (set at the
-        # end of the previous one); after it, they move to where the steppers are now.
-        self.world.step()
+        # The head joints stay where the steppers were at the start of the step and are put
+        # where they are at its end (kinematic).
         self._step_index += 1
         self.time = self._step_index * self.dt
-        q, qd = self.stepper.state(self.time)
-        self.world.set_head_joint_positions(q, qd)
+        self.world.step(head=self.stepper.state(self.time))
         self._place_target()
         return Due(clock=self._tickers['clock'].due(self.time),
                    joint_state=self._tickers['joint_state'].due(self.time),

@@ -103,6 +103,7 @@ class SimWorld:
         self.time = 0.0
         self._tmp = tempfile.TemporaryDirectory(prefix='sim_bridge_')
         self._client = bullet_client.BulletClient(connection_mode=pybullet.DIRECT)
+        self._cid = self._client._client
         self._build()
 
     # -- construction ------------------------------------------------------------------------
@@ -137,6 +138,7 @@ class SimWorld:
         self._com_in_base = transform_from(
             matrix_from_quaternion_xyzw(inertial[4]), inertial[3])
         self._tune_contacts()
+        self._target_placed = None
         self._make_target(tmp)
         self._K = {s: d.cameras[s].K for s in ('left', 'right')}
         self._size = {s: (d.cameras[s].width, d.cameras[s].height) for s in ('left', 'right')}
@@ -228,32 +230,48 @@ class SimWorld:
             self._physics_step()
         self.time = 0.0
 
-    def _apply_head(self):
-        c = self._client
-        for k, idx in enumerate(self._head_idx):
-            c.resetJointState(self._robot, idx, self._head_q[k], self._head_qd[k])
-            # Holding torque for the step: the steppers do not back-drive.
-            c.setJointMotorControl2(self._robot, idx, pybullet.POSITION_CONTROL,
-                                    targetPosition=self._head_q[k], force=200.0)
+    def _apply_head(self, motors=True):
+        # Raw pybullet calls with the client id: this runs twice per physics step, and the
+        # BulletClient wrapper's per-call lookup would cost more than the calls themselves.
+        cid = self._cid
+        pybullet.resetJointStatesMultiDof(
+            self._robot, self._head_idx, [[v] for v in self._head_q],
+            targetVelocities=[[v] for v in self._head_qd], physicsClientId=cid)
+        if motors:
+            # Holding torque during a step: the steppers do not back-drive.
+            pybullet.setJointMotorControlArray(
+                self._robot, self._head_idx, pybullet.POSITION_CONTROL,
+                targetPositions=list(self._head_q), forces=[200.0] * 6, physicsClientId=cid)
 
-    def _physics_step(self):
-        c = self._client
-        pos = np.array([c.getJointState(self._robot, i)[0] for i in self._wheel_idx])
-        vel = self._servo.command(self._wheel_target, pos)
-        for idx, v in zip(self._wheel_idx, vel):
-            c.setJointMotorControl2(self._robot, idx, pybullet.VELOCITY_CONTROL,
-                                    targetVelocity=float(v), force=self._wheel_torque)
-        c.stepSimulation()
-        # The steppers are kinematic: put the head exactly where the stepper model says.
-        self._apply_head()
+    def _physics_step(self, head=None):
+        cid = self._cid
+        states = pybullet.getJointStates(self._robot, self._wheel_idx, physicsClientId=cid)
+        vel = self._servo.command(self._wheel_target, [st[0] for st in states])
+        pybullet.setJointMotorControlArray(
+            self._robot, self._wheel_idx, pybullet.VELOCITY_CONTROL,
+            targetVelocities=[float(v) for v in vel], forces=[self._wheel_torque] * 2,
+            physicsClientId=cid)
+        pybullet.stepSimulation(physicsClientId=cid)
+        # The steppers are kinematic: put the head exactly where the stepper model says, the
+        # same place (held against the step's dynamics) or where the steppers went meanwhile.
+        if head is None:
+            self._apply_head(motors=False)
+        else:
+            self._head_q = np.array(head[0], dtype=float)
+            self._head_qd = np.array(head[1], dtype=float)
+            self._apply_head(motors=True)
 
     #: Max wheel motor torque, N m.
     _wheel_torque = 20.0
 
-    def step(self, n=1):
-        """Advance the physics by ``n`` fixed time steps (``n * dt`` s of simulated time)."""
-        for _ in range(int(n)):
-            self._physics_step()
+    def step(self, n=1, head=None):
+        """Advance the physics by ``n`` fixed time steps (``n * dt`` s of simulated time).
+
+        ``head`` = ``(q6, qd6)`` (rad, rad/s) puts the head joints there at the end (the
+        stepper model's state at the new instant); otherwise they stay where they are.
+        """
+        for k in range(int(n)):
+            self._physics_step(head if k == n - 1 else None)
             self.time += self.dt
 
     def set_head_joint_positions(self, q6, qd6=None):
@@ -295,17 +313,21 @@ class SimWorld:
             base = self.robot_pose()[0]
             yaw = math.atan2(p[1] - base[1], p[0] - base[0])
             quat = (0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
-        self._client.resetBasePositionAndOrientation(self._target, p, quat)
+        pose = (tuple(p), quat)
+        if pose != self._target_placed:  # scenarios call this every step; most do not move it
+            pybullet.resetBasePositionAndOrientation(self._target, p, quat,
+                                                     physicsClientId=self._cid)
+            self._target_placed = pose
 
     def joint_positions(self):
         """Positions (rad) of all 8 joints in ALL_JOINTS order (head from the stepper model)."""
-        wheels = [self._client.getJointState(self._robot, i)[0] for i in self._wheel_idx]
-        return np.concatenate([self._head_q, wheels])
+        states = pybullet.getJointStates(self._robot, self._wheel_idx, physicsClientId=self._cid)
+        return np.concatenate([self._head_q, [st[0] for st in states]])
 
     def joint_velocities(self):
         """Velocities (rad/s) of all 8 joints in ALL_JOINTS order."""
-        wheels = [self._client.getJointState(self._robot, i)[1] for i in self._wheel_idx]
-        return np.concatenate([self._head_qd, wheels])
+        states = pybullet.getJointStates(self._robot, self._wheel_idx, physicsClientId=self._cid)
+        return np.concatenate([self._head_qd, [st[1] for st in states]])
 
     def robot_pose(self):
         """``(xyz, quat_xyzw)`` of base_link in ``world`` (m)."""
@@ -314,13 +336,14 @@ class SimWorld:
 
     def base2world(self):
         """base_link in ``world`` as a 4 x 4 transform."""
-        pos, orn = self._client.getBasePositionAndOrientation(self._robot)
+        pos, orn = pybullet.getBasePositionAndOrientation(self._robot, physicsClientId=self._cid)
         com2world = transform_from(matrix_from_quaternion_xyzw(orn), pos)
         return com2world @ invert_transform(self._com_in_base)
 
     def target_pose(self):
         """``(xyz, quat_xyzw)`` of the target in ``world`` (m)."""
-        pos, orn = self._client.getBasePositionAndOrientation(self._target)
+        pos, orn = pybullet.getBasePositionAndOrientation(self._target,
+                                                          physicsClientId=self._cid)
         return np.array(pos), np.array(orn)
 
     def camera_poses_world(self):
