@@ -57,3 +57,26 @@ def test_executable_starts_and_exits_cleanly_on_sigint(probe_domain, package, ex
     out = proc.output()
     assert code == 0, out
     assert 'Traceback' not in out, out
+
+
+BAD_PARAMETERS = [
+    ('sim_bridge', 'sim_bridge', 'camera_rate', '-5.0'),
+    ('stereo_perception', 'stereo_perception', 'max_reprojection_error', '-1.0'),
+    ('gaze_controller', 'gaze_controller', 'target_timeout', '-1.0'),
+    ('base_driver', 'base_driver', 'cmd_vel_timeout', '-0.5'),
+    ('head_kinematics', 'head_state_publisher', 'max_axis_gap', '-1.0'),
+]
+
+
+@pytest.mark.parametrize('package,executable,parameter,value', BAD_PARAMETERS)
+def test_invalid_parameter_stops_the_node_with_a_message_naming_it(package, executable,
+                                                                   parameter, value):
+    proc = NodeProcess(package, executable, new_domain_id(), params={parameter: value})
+    try:
+        code = proc.proc.wait(timeout=30.0)
+    finally:
+        proc.stop()
+    out = proc.output()
+    assert code != 0, out
+    assert parameter in out and value in out, out
+    assert 'Traceback' not in out, out

@@ -6,6 +6,7 @@ not, so they stay usable from plain Python.
 
 import array
 import math
+import os
 import sys
 
 import numpy as np
@@ -75,12 +76,21 @@ def declare_parameter(node, name, default, description, *, unit='', min_value=No
                 from_value=float(min_value), to_value=float(max_value), step=0.0)]
     try:
         value = node.declare_parameter(name, default, descriptor).value
-    except Exception as exc:  # rclpy's own range or type check
+    except Exception as exc:  # rclpy's own range or type check refused the given value
+        given = getattr(node, '_parameter_overrides', {}).get(name)
+        given = repr(given.value) if given is not None else '(unreadable)'
         raise ParameterValueError(
-            f'parameter {name!r}: invalid value ({exc}); expected {text}') from None
+            f'parameter {name!r}: value {given} refused ({_reason(exc)}); expected {text}'
+        ) from None
     check_parameter_value(name, value, min_value=min_value, max_value=max_value,
                           choices=choices, expected_type=type(default))
     return value
+
+
+def _reason(exc):
+    text = str(exc)
+    return text.split('Reason: ', 1)[-1].rstrip(': ' + text.rsplit(': ', 1)[-1]) \
+        if 'Reason: ' in text else text
 
 
 def check_parameter_value(name, value, *, min_value=None, max_value=None, choices=None,
@@ -281,7 +291,8 @@ def run_node(node_factory, args=None):
         node = node_factory()
         rclpy.spin(node)
     except ParameterValueError as exc:
-        name = getattr(node_factory, '__name__', 'node')
+        # The executable's name is what the user typed after `ros2 run <package>`.
+        name = os.path.basename(sys.argv[0]) or getattr(node_factory, '__name__', 'node')
         rclpy.logging.get_logger(name).fatal(f'refusing to start: {exc}')
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
