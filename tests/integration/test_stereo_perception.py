@@ -169,7 +169,10 @@ def triangulated(rig, q, point, attempts=1):
         if attempt == attempts - 1:
             rig.wait_outcome(t, 'ok')
             break
-        wait_for(lambda: rig.statuses(t), 10.0, f'a status for stamp {t}')
+        try:
+            wait_for(lambda: rig.statuses(t), 3.0, f'a status for stamp {t}')
+        except TimeoutError:
+            continue  # a best-effort image lost on the way: send the next pair
         if any(st['outcome'] == 'ok' for st in rig.statuses(t)):
             break
     wait_for(lambda: rig.at(rig.point, t), 5.0, 'target/point')

@@ -106,6 +106,17 @@ def test_waiting_pair_expires_when_no_joint_state_comes():
     assert outs[0].stamp == 3.05 and 'within 0.100 s' in outs[0].message
 
 
+def test_clock_reset_does_not_leave_a_pair_waiting_forever():
+    # A simulator reset restarts time near zero while a pair of the old time still waits.
+    p = perception(max_joint_lag=0.1)
+    p.add_joint_state(50.0, joints(Q0))
+    assert feed(p, 50.05, render(Q0)) == []
+    p.add_joint_state(0.5, joints(Q0))
+    outs = feed(p, 0.5, render(Q0))
+    assert [o.reason for o in outs] == [pl.JOINT_STATE_STALE, None]
+    assert outs[0].stamp == 50.05 and outs[1].ok
+
+
 def test_images_older_than_the_joint_buffer_are_dropped():
     p = perception(joint_buffer_duration=1.0)
     for k in range(300):

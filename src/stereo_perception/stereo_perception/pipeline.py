@@ -267,10 +267,13 @@ class StereoPerception:
         Raises ``ValueError`` when a head joint is missing or a value is not finite.
         """
         self.buffer.add(stamp, joints)
-        done = []
-        while self._waiting and self._waiting[0][0] <= self.buffer.newest:
-            stamp_w, left, right = self._waiting.popleft()
-            done.append(self._triangulate(stamp_w, left, right))
+        done, still = [], deque()
+        for stamp_w, left, right in self._waiting:
+            if stamp_w <= self.buffer.newest:
+                done.append(self._triangulate(stamp_w, left, right))
+            else:
+                still.append((stamp_w, left, right))
+        self._waiting = still
         return done
 
     def add_image(self, side, stamp, image):
@@ -298,15 +301,20 @@ class StereoPerception:
     # -- processing --------------------------------------------------------------------------
 
     def _expire_waiting(self, stamp):
-        out = []
-        while self._waiting and stamp - self._waiting[0][0] > self.max_joint_lag:
-            stamp_w, left, right = self._waiting.popleft()
+        # Images stamped far from a waiting pair, later or (after a clock reset) earlier,
+        # mean its joint state is not coming.
+        out, still = [], deque()
+        for stamp_w, left, right in self._waiting:
+            if abs(stamp - stamp_w) <= self.max_joint_lag:
+                still.append((stamp_w, left, right))
+                continue
             newest = self.buffer.newest
             lag = 'none received' if newest is None else f'newest {stamp_w - newest:.3f} s older'
             out.append(self._outcome(stamp_w, left, right, reason=JOINT_STATE_STALE,
                                      message=f'no joint state after the images of '
                                      f'{stamp_w:.3f} s arrived within {self.max_joint_lag:.3f} '
                                      f's ({lag})'))
+        self._waiting = still
         return out
 
     def _outcome(self, stamp, left, right, **kwargs):
