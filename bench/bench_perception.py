@@ -19,6 +19,7 @@ a JSON object of the figures; :func:`run` returns the same dict.
 
 from collections import Counter
 import json
+import os
 from pathlib import Path
 import sys
 import threading
@@ -66,15 +67,18 @@ def render_pairs(target_type, n, seed, range_max=3.0, margin=20.0):
 
 
 def time_pipeline(detector, pairs, repeat=3):
-    """Per-pair ms of the whole pipeline, of detection alone and of triangulation alone."""
+    """Per-pair ms of the whole pipeline, of detection alone (both images) and of the camera
+    poses + triangulation alone."""
     from head_kinematics.description import HEAD_JOINTS
     from head_kinematics.robot_model import HeadModel
     from stereo_perception.pipeline import SIDES, StereoPerception
+    from stereo_perception.triangulation import triangulate
     model = HeadModel()
     perception = StereoPerception(detector, model)
     for side in SIDES:
         perception.set_camera_info(side, model.K[side].ravel(), [0.0] * 5, 400, 300)
-    total, detect, found = [], [], 0
+    cams = [perception.intrinsics[s] for s in SIDES]
+    total, detect, tri, found = [], [], [], 0
     stamp = 1.0
     for _ in range(repeat):
         for q, left, right in pairs:
@@ -85,15 +89,17 @@ def time_pipeline(detector, pairs, repeat=3):
             perception.add_image('left', stamp, left)
             _, outs = perception.add_image('right', stamp, right)
             total.append(time.perf_counter() - t0)
-            found += bool(outs and outs[0].ok)
             t0 = time.perf_counter()
-            detector.detect(left)
-            detector.detect(right)
+            dl, dr = detector.detect(left), detector.detect(right)
             detect.append(time.perf_counter() - t0)
-    total, detect = np.array(total) * 1e3, np.array(detect) * 1e3
-    return {'total_ms': _stats(total), 'detect_ms': _stats(detect),
-            'triangulate_ms': float(np.median(total) - np.median(detect)),
-            'found_fraction': found / len(total)}
+            if outs and outs[0].ok:
+                found += 1
+                t0 = time.perf_counter()
+                poses = model.camera_poses(perception.buffer.lookup(stamp).positions)
+                triangulate(dl.uv, dr.uv, cams[0], cams[1], *poses)
+                tri.append(time.perf_counter() - t0)
+    return {'total_ms': _stats(np.array(total) * 1e3), 'detect_ms': _stats(np.array(detect) * 1e3),
+            'triangulate_ms': _stats(np.array(tri) * 1e3), 'found_fraction': found / len(total)}
 
 
 def bench_in_process(n=60, seed=5):
@@ -201,9 +207,11 @@ def bench_latency(seconds=4.0, reliable=False, rate=30.0):
 
 def run(seconds=4.0):
     """All figures as a dict."""
-    figures = {'in_process': bench_in_process()}
+    # The machine is shared: the load says how much of a figure is this code.
+    figures = {'load_average_before': list(os.getloadavg()), 'in_process': bench_in_process()}
     figures['latency_sensor_qos'] = bench_latency(seconds, reliable=False)
     figures['latency_reliable'] = bench_latency(seconds, reliable=True)
+    figures['load_average_after'] = list(os.getloadavg())
     c = figures['in_process']['color_blob']['total_ms']
     figures['meets_targets'] = bool(c['median'] <= MEDIAN_TARGET_MS and
                                     c['p99'] <= P99_TARGET_MS)
@@ -215,6 +223,8 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     figures = run(float(argv[0]) if argv else 4.0)
     ip = figures['in_process']
+    print(f'load average (1, 5, 15 min) before {figures["load_average_before"]}, after '
+          f'{figures["load_average_after"]} on {os.cpu_count()} cores')
     print(f'{"per stereo pair (400 x 300)":<40}{"median ms":>10}{"p99 ms":>10}{"max ms":>10}'
           f'{"n":>6}')
     for name, key in (('colour blob: detect + triangulate', 'color_blob'),
@@ -222,9 +232,12 @@ def main(argv=None):
                       ('checkerboard, no board in view', 'checkerboard_absent')):
         s = ip[key]['total_ms']
         print(f'{name:<40}{s["median"]:10.2f}{s["p99"]:10.2f}{s["max"]:10.2f}{s["n"]:6d}')
-        d = ip[key]['detect_ms']
-        print(f'{"  of which detection (both images)":<40}{d["median"]:10.2f}{d["p99"]:10.2f}'
-              f'{d["max"]:10.2f}{d["n"]:6d}')
+        for label, part in (('  detection (both images)', 'detect_ms'),
+                            ('  poses + triangulation', 'triangulate_ms')):
+            d = ip[key][part]
+            if d['n']:
+                print(f'{label:<40}{d["median"]:10.2f}{d["p99"]:10.2f}{d["max"]:10.2f}'
+                      f'{d["n"]:6d}')
     print(f'colour blob targets: median <= {MEDIAN_TARGET_MS} ms, p99 <= {P99_TARGET_MS} ms: '
           f'{"met" if figures["meets_targets"] else "NOT met"}')
     print(f'\n{"images stamp -> target/point (wall)":<40}{"median ms":>10}{"p99 ms":>10}'
