@@ -11,15 +11,16 @@ gaze_controller:
     base_frame: base_link            # frame of target/point (read only)
     status_rate: 10.0                # [Hz] loss check and status while no target arrives
     # Strategy independent.
-    target_timeout: 0.5              # [s] no target point: base stops, head holds
+    target_timeout: 1.0              # [s] no target point: base stops, head holds
     approach_distance: 0.6           # [m] approach stops with the target this far ahead
     actuation_lead: 0.05             # [s] commands solved for the target this long after now
     velocity_window: 0.3             # [s] target velocity fit
     velocity_deadband: 0.03          # [m/s] slower targets count as still
     max_target_speed: 2.0            # [m/s] velocity estimate clamp
     jump_distance: 0.15              # [m] a point this far from its prediction restarts the fit
-    single_camera_delay: 0.1         # [s] pixels of one camera steer the eyes after this
+    single_camera_delay: 0.2         # [s] pixels of one camera steer the eyes after this
     single_camera_gain: 0.8          # [-] look-and-move fraction per pixel
+    prediction_gap: 0.06             # [s] late points: cycles on the predicted target
     max_stamp_age: 1.0               # [s] older points / pixels / joint states are dropped
     max_stamp_future: 0.1            # [s] points / pixels / joint states further ahead dropped
     # Strategy hierarchy (paper 002, gaze_math.md A). Each working limit must not exceed its
@@ -34,6 +35,11 @@ gaze_controller:
       head_tilt_max: 0.5235987755982988        # [rad] 30 deg (neck tilt range)
       base_turn_gate: 0.008726646259971648     # [rad] 0.5 deg: base turns only at the pan limit
       base_deadband: 0.008726646259971648      # [rad] 0.5 deg excess before the base starts
+      base_release: 0.03490658503988659        # [rad] 2 deg: base eases off before stopping
+      base_gain: 1.5                           # [1/s] base yaw rate per rad of excess
+      base_max_rate: 1.5                       # [rad/s] <= base_driver max_yaw_rate
+      base_acceleration: 2.5                   # [rad/s^2] base_driver yaw_acceleration
+      base_goal_horizon: 0.02                  # [s] a base goal cruises this long
       face_tolerance: 0.017453292519943295     # [rad] 1 deg: approach drives once facing
       approach_max_yaw: 0.3490658503988659     # [rad] 20 deg per goal while turning (0: none)
       approach_stop_tolerance: 0.01            # [m]
@@ -53,6 +59,7 @@ gaze_controller:
       limit_margin: 0.2                # [-] joint_limits: end zone, fraction of the range
       nod_amplitude: 0.1               # [rad] nod: neck tilt A sin(2 pi f t)
       nod_frequency: 0.25              # [Hz]
+      base_follow_gain: 0.5            # [1/s] posture / joint_limits: base turns to face target
       project_null_space: true         # false: null-space rates unprojected (disturb gaze)
       singular_threshold: 0.05         # [-] damping below this fraction of the nominal sigma
       max_damping: 0.05                # [-] lambda at a singularity, fraction of nominal sigma
@@ -60,6 +67,8 @@ gaze_controller:
       max_length: 20.0                 # [m]
       velocity_scale: 0.95             # [-] fraction of each joint's max speed commanded
       max_base_rate: 1.0               # [rad/s]
+      perception_latency: 0.03         # [s] image stamp to target point (+ actuation_lead)
       max_base_lead: 0.5               # [rad] base goal ahead of the measured heading
+      base_yaw_acceleration: 2.5       # [rad/s^2] base_driver's yaw_acceleration
       resync_threshold: 0.15           # [rad] command lead over the measured joints
       joint_offsets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [rad] deliberate model error (control)

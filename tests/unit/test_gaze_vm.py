@@ -46,6 +46,7 @@ def simulate(model, target_fn, duration, controller=None, true_model=None, base_
              **options):
     """Closed loop; returns dict of arrays: t, error (px, worse eye), q (N, 6), heading."""
     true_model = true_model or model
+    options.setdefault('frame_lead', 1.0 / RATE)
     ctrl = controller or VirtualMechanismController(model, **options)
     q = np.zeros(6)
     heading, yaw_rate = 0.0, 0.0
@@ -54,7 +55,8 @@ def simulate(model, target_fn, duration, controller=None, true_model=None, base_
     out = {'t': [], 'error': [], 'q': [], 'heading': [], 'steps': []}
     for k in range(int(duration * RATE)):
         t = k * dt
-        target_base = rot_z(-heading) @ target_fn(t + dt)
+        # As the controller does: target and base predicted to the end of the cycle.
+        target_base = rot_z(-(heading + yaw_rate * dt)) @ target_fn(t + dt)
         step = ctrl.step(target_base, q, yaw_rate, 0.0 if k == 0 else dt, t)
         q = q + np.clip(step.head - q, -true_model.max_velocity * dt,
                         true_model.max_velocity * dt)

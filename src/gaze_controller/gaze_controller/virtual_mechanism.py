@@ -24,8 +24,11 @@ Design decisions:
   close the loop around the perception and stepper latency. ``q_c`` is kept within
   ``resync_threshold`` of the measured joints so a blocked joint cannot wind it up. The base is
   not under position control here: its yaw enters the kinematics as measured (0), and the
-  commanded yaw rate integrates into the lead of the base goal over the measured heading
-  (``base_driver/goal`` semantics), bounded by ``max_base_lead``.
+  commanded yaw rate integrates into the lead of the commanded heading over the measured one,
+  bounded by ``max_base_lead``. The base goal (``base_driver/goal`` semantics) is that lead plus
+  the stopping distance of the commanded rate at ``base_yaw_acceleration``: the base driver's
+  time-optimal profile to a goal then cruises at the commanded rate instead of stopping at each
+  small goal and starting again.
 * Bounds: each joint's rate is bounded by its speed limit and by what keeps it inside its range
   over one cycle. A joint that would leave its bounds is fixed at the bound and the rest are
   solved again (saturation in the null space), so fixation survives a saturated joint whenever
@@ -44,8 +47,12 @@ Design decisions:
   feedforward leaves no steady lag.
 * Timing: a command sent now must be the pose for the target it was given. With the
   feedforward integrated over the cycle, the internal state would run one cycle ahead, so the
-  error term uses the target one cycle back along its velocity: ``e = r - r_dot dt - x_vm``.
-* Null-space tasks: ``posture`` (``q_dot_n = -K_n (q - q_0)`` on the neck and eyes),
+  error term uses the target one cycle back along its velocity relative to the turning base:
+  ``e = r - (r_dot - yaw_rate z x r) dt - x_vm``.
+* Null-space tasks: ``posture`` (``q_dot_n = -K_n (q - q_0)`` on the neck and eyes; the
+  base's posture is facing the target, ``q_dot_n = K_b * azimuth``: a heavy base moved only
+  through its weight would leave the eyes and the neck at their limits on a target that keeps
+  going round, with no range left to absorb the base's lag),
   ``joint_limits`` (the same pull, but only inside a ``limit_margin`` zone at each end of a
   range), ``nod`` (paper 001 section 3.3: the neck tilt tracks ``A sin(2 pi f t)``, with its
   velocity as feedforward; the other joints get 0) and ``none``. ``project_null_space = False``
@@ -271,10 +278,12 @@ class VirtualMechanismController:
 
     def __init__(self, model, *, include_base=True, weights=DEFAULT_WEIGHTS, gain=5.0,
                  null_space='posture', null_gain=1.0, posture=(0.0,) * 6, limit_margin=0.2,
-                 nod_amplitude=0.15, nod_frequency=0.25, project_null_space=True,
+                 nod_amplitude=0.15, nod_frequency=0.25, base_follow_gain=0.0,
+                 project_null_space=True,
                  singular_threshold=0.05, max_damping=0.05, min_length=0.1, max_length=20.0,
                  max_length_rate=10.0, velocity_scale=0.95, max_base_rate=1.0,
-                 max_base_lead=0.5, velocity_window=0.3, velocity_deadband=0.03,
+                 max_base_lead=0.5, base_yaw_acceleration=2.5, frame_lead=0.08,
+                 velocity_window=0.3, velocity_deadband=0.03,
                  max_target_speed=2.0, jump_distance=0.15, resync_threshold=0.15,
                  max_dt=0.2):
         self.model = model
@@ -300,6 +309,7 @@ class VirtualMechanismController:
         self.limit_margin = float(limit_margin)
         self.nod_amplitude = float(nod_amplitude)
         self.nod_frequency = float(nod_frequency)
+        self.base_follow_gain = float(base_follow_gain)
         self.project_null_space = bool(project_null_space)
         self.min_length = float(min_length)
         self.max_length = float(max_length)
@@ -307,6 +317,10 @@ class VirtualMechanismController:
         self.velocity_scale = float(velocity_scale)
         self.max_base_rate = float(max_base_rate)
         self.max_base_lead = float(max_base_lead)
+        if base_yaw_acceleration <= 0.0:
+            raise ValueError(f'base_yaw_acceleration must be > 0, got {base_yaw_acceleration}')
+        self.base_yaw_acceleration = float(base_yaw_acceleration)
+        self.frame_lead = float(frame_lead)
         self.resync_threshold = float(resync_threshold)
         self.max_dt = float(max_dt)
         self.track = TargetPredictor(velocity_window, velocity_deadband, max_target_speed,
@@ -333,12 +347,12 @@ class VirtualMechanismController:
         """Continue from head joints ``q_head`` (6,) (rad): no lead, no track, lengths unset."""
         self.q_c = np.array(q_head, dtype=float)
         self.lengths = None
-        self.base_lead = 0.0
         self.heading = 0.0
+        self.commanded_heading = None
         self.t0 = None
         self.track.reset()
 
-    def _null_rates(self, q_vm, phase_time):
+    def _null_rates(self, q_vm, phase_time, target):
         rates = np.zeros_like(q_vm)
         head = q_vm[self._head_idx]
         if self.null_space == 'posture':
@@ -346,6 +360,9 @@ class VirtualMechanismController:
         elif self.null_space == 'joint_limits':
             rates[self._head_idx] = joint_limit_rates(
                 head, self.model.lower, self.model.upper, self.limit_margin, self.null_gain)
+        if self.include_base and self.null_space in ('posture', 'joint_limits'):
+            # The base's posture is facing the target (the neck axis is base_link's z axis).
+            rates[0] = self.base_follow_gain * np.arctan2(target[1], target[0])
         elif self.null_space == 'nod':
             tilt = self._head_idx[1]
             rates[tilt] = nod_rates(q_vm[tilt], phase_time, self.nod_amplitude,
@@ -378,14 +395,20 @@ class VirtualMechanismController:
         dt = min(max(float(dt), 0.0), self.max_dt)
         if self.t0 is None:
             self.t0 = float(t)
-        # Measured base motion: heading of a frame that does not turn with the base.
+        # Measured base motion: the heading, in a frame that does not turn with the base, of
+        # base_link at the target's stamp, and of the frame target_base is given in (the
+        # controller predicts the base ``frame_lead`` s on at the measured rate).
         self.heading += yaw_rate * dt
-        self.base_lead -= yaw_rate * dt
-        self.base_lead = float(np.clip(self.base_lead, -self.max_base_lead, self.max_base_lead))
+        frame_heading = self.heading + yaw_rate * self.frame_lead
+        if self.commanded_heading is None:
+            self.commanded_heading = frame_heading
+        self.commanded_heading = float(np.clip(self.commanded_heading,
+                                               frame_heading - self.max_base_lead,
+                                               frame_heading + self.max_base_lead))
         lead = self.q_c - q_measured
         self.q_c = q_measured + np.clip(lead, -self.resync_threshold, self.resync_threshold)
 
-        c, s = np.cos(self.heading), np.sin(self.heading)
+        c, s = np.cos(frame_heading), np.sin(frame_heading)
         to_ground = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         r_dot = to_ground.T @ self.track.update(float(t), to_ground @ target_base)
         r = target_base
@@ -395,26 +418,48 @@ class VirtualMechanismController:
         tips, J = self.model.vm_tips_and_jacobian(self.q_c, self.lengths,
                                                   include_base=self.include_base)
         error = np.concatenate([r - tips[0], r - tips[1]])
-        behind = r - r_dot * dt
+        # Where the target was a cycle ago relative to the base (its own motion less the
+        # base's turn), which is what the command being integrated stands for.
+        relative = r_dot - yaw_rate * np.array([-r[1], r[0], 0.0])
+        behind = r - relative * dt
         task_error = np.concatenate([behind - tips[0], behind - tips[1]])
         task_rate = np.tile(r_dot, 2) + self.gain * task_error
         q_vm = self._vm_vector()
-        null_rate = self._null_rates(q_vm, float(t) - self.t0)
+        null_rate = self._null_rates(q_vm, float(t) - self.t0, r)
         period = dt if dt > 0.0 else 1.0 / 30.0
         lo, hi = self._rate_bounds(period)
+        solve = dict(project=self.project_null_space,
+                     sigma_threshold=self.singular_threshold * self._sigma_nominal,
+                     max_damping=self.max_damping * self._sigma_nominal)
         q_dot, damping, sigma_min, saturated = resolve_rates(
-            J, self.weights, task_rate, null_rate, lo, hi, project=self.project_null_space,
-            sigma_threshold=self.singular_threshold * self._sigma_nominal,
-            max_damping=self.max_damping * self._sigma_nominal)
+            J, self.weights, task_rate, null_rate, lo, hi, **solve)
+        base_rate = float(q_dot[0]) if self.include_base else 0.0
+        base_saturated = bool(saturated[0])
+        if dt <= 0.0:
+            # The first cycle after a reset commands nothing new: keep the measured base rate.
+            base_rate = float(yaw_rate)
+        if self.include_base:
+            # The base follows its goal with a lag of its own: the head and the virtual links
+            # move for the base rate measured (the weighted solution with that joint fixed), so
+            # the eyes absorb the base's lag and jerks at once instead of through K_p.
+            lo[0] = hi[0] = float(np.clip(yaw_rate, lo[0], hi[0]))
+            q_dot, damping, sigma_min, saturated = resolve_rates(
+                J, self.weights, task_rate, null_rate, lo, hi, **solve)
+            q_dot[0] = base_rate
+            saturated[0] = base_saturated
         if dt > 0.0:
             self.q_c = np.clip(self.q_c + q_dot[self._head_idx] * dt, self.model.lower,
                                self.model.upper)
             self.lengths = np.clip(self.lengths + q_dot[self._len_idx] * dt, self.min_length,
                                    self.max_length)
-            if self.include_base:
-                self.base_lead = float(np.clip(self.base_lead + q_dot[0] * dt,
-                                               -self.max_base_lead, self.max_base_lead))
-        return VmStep(head=self.q_c.copy(), base_yaw=self.base_lead if self.include_base else 0.0,
+            self.commanded_heading += base_rate * dt
+        base_goal = 0.0
+        if self.include_base:
+            # The base driver runs a time-optimal profile to a goal heading; a goal one stopping
+            # distance beyond the commanded heading makes it cruise at the commanded rate.
+            base_goal = (self.commanded_heading - frame_heading
+                         + base_rate * abs(base_rate) / (2.0 * self.base_yaw_acceleration))
+        return VmStep(head=self.q_c.copy(), base_yaw=base_goal,
                       q_dot=q_dot, tips=tips, error=error, lengths=self.lengths.copy(),
                       damping=damping / self._sigma_nominal,
                       sigma_ratio=sigma_min / self._sigma_nominal, saturated=saturated)
@@ -465,6 +510,11 @@ class VirtualMechanismStrategy(GazeStrategy):
                       'A sin(2 pi f t)', unit='rad', min_value=0.0, max_value=0.5),
         ParameterSpec(_P + 'nod_frequency', 0.25, 'nod task: frequency f', unit='Hz',
                       min_value=0.0, max_value=2.0),
+        ParameterSpec(_P + 'base_follow_gain', 0.5, 'posture and joint_limits tasks: the '
+                      "base's posture is facing the target; its null-space rate is this gain "
+                      'times the target azimuth, so the head keeps its range free (0: the '
+                      'base moves only as its weight allows)', unit='1/s', min_value=0.0,
+                      max_value=10.0),
         ParameterSpec(_P + 'project_null_space', True,
                       'Project the null-space rates with N; false adds them as they are, so '
                       'they disturb the fixation (comparison case of paper 001 section 3.3)'),
@@ -484,6 +534,14 @@ class VirtualMechanismStrategy(GazeStrategy):
                       'controller may command', min_value=0.05, max_value=1.0),
         ParameterSpec(_P + 'max_base_rate', 1.0, 'Base yaw rate bound', unit='rad/s',
                       min_value=0.0, max_value=5.0),
+        ParameterSpec(_P + 'base_yaw_acceleration', 2.5, "The base driver's yaw "
+                      'acceleration: the base goal leads the commanded heading by the stopping '
+                      'distance of the commanded rate, so the time-optimal profile cruises at '
+                      'that rate', unit='rad/s^2', min_value=0.1, max_value=20.0),
+        ParameterSpec(_P + 'perception_latency', 0.03, "Typical time from the images' stamp "
+                      "to the target point's arrival; with actuation_lead it says how far "
+                      'ahead of the stamp the controller predicts the base frame of a target',
+                      unit='s', min_value=0.0, max_value=0.5),
         ParameterSpec(_P + 'max_base_lead', 0.5, 'Largest base goal ahead of the measured '
                       'heading (anti-windup while the base accelerates)', unit='rad',
                       min_value=0.0, max_value=3.2),
@@ -521,11 +579,16 @@ class VirtualMechanismStrategy(GazeStrategy):
                 model, include_base=include_base, weights=weights, gain=p['gain'],
                 null_space=p['null_space'], null_gain=p['null_gain'], posture=p['posture'],
                 limit_margin=p['limit_margin'], nod_amplitude=p['nod_amplitude'],
-                nod_frequency=p['nod_frequency'], project_null_space=p['project_null_space'],
+                nod_frequency=p['nod_frequency'], base_follow_gain=p['base_follow_gain'],
+                project_null_space=p['project_null_space'],
                 singular_threshold=p['singular_threshold'], max_damping=p['max_damping'],
                 min_length=p['min_length'], max_length=p['max_length'],
                 velocity_scale=p['velocity_scale'], max_base_rate=p['max_base_rate'],
-                max_base_lead=p['max_base_lead'], resync_threshold=p['resync_threshold'],
+                max_base_lead=p['max_base_lead'],
+                base_yaw_acceleration=p['base_yaw_acceleration'],
+                frame_lead=float(self.params.get('actuation_lead', 0.05))
+                + p['perception_latency'],
+                resync_threshold=p['resync_threshold'],
                 **shared)
         except ValueError as exc:
             raise ValueError(f'{_P}*: {exc}') from None
