@@ -4,12 +4,21 @@ Thin wrapper around :class:`stereo_perception.pipeline.StereoPerception`: parame
 message conversion and throttled warnings. Topics (``interfaces.md``):
 
 * subscribes ``stereo/{left,right}/image_raw``, ``stereo/{left,right}/camera_info`` and
-  ``joint_states`` (sensor-data QoS);
+  ``joint_states`` (sensor-data QoS; images and camera_info reliable with
+  ``reliable_images``);
 * publishes ``target/point`` (PointStamped in ``output_frame``, stamp = the images' stamp),
   ``target/{left,right}_pixel`` (PointStamped x = u, y = v px, z = 0, in that camera's optical
-  frame; whenever that camera sees the target), ``stereo_perception/status``
-  (DiagnosticArray per stereo pair: outcome, reprojection errors, range) and, with
+  frame; whenever that camera sees the target), ``stereo_perception/status`` and, with
   ``publish_debug_images``, ``stereo/{left,right}/debug_image`` (annotated rgb8).
+
+``stereo_perception/status`` is a DiagnosticArray stamped with the images' stamp, one per
+stereo pair and one per dropped image. Its values: ``outcome`` (``ok`` or the drop reason:
+``left_only``, ``right_only``, ``not_seen``, ``at_image_border``, ``no_joint_state``,
+``joint_state_stale``, ``joint_state_gap``, ``image_older_than_joint_buffer``,
+``behind_camera``, ``reprojection_error``, ``degenerate``, ``no_camera_info``,
+``size_mismatch``, ``encoding``, ``bad_image``, ``bad_stamp``) and, when a triangulation was
+tried, ``reprojection_error_left`` / ``_right`` (px), ``depth_left`` / ``_right`` (m) and
+``joint_sample_gap`` (s between the joint states interpolated).
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
