@@ -47,7 +47,7 @@ MODES = ('track', 'approach', 'idle')
 
 #: Strategy-independent parameters of the controller (the node declares them).
 CONTROLLER_PARAMETERS = (
-    ParameterSpec('target_timeout', 0.5, 'time without a target point after which the base '
+    ParameterSpec('target_timeout', 1.0, 'time without a target point after which the base '
                   'stops and the head holds', 's', 0.05, 10.0),
     ParameterSpec('approach_distance', 0.6, 'approach: forward distance of the target at '
                   'which the robot stops (paper 002: D_T = 0.6 m)', 'm', 0.1, 5.0),
@@ -62,11 +62,14 @@ CONTROLLER_PARAMETERS = (
                   'speed', 'm/s', 0.0, 20.0),
     ParameterSpec('jump_distance', 0.15, 'a point this far from its prediction is a jump: '
                   'the velocity estimate restarts', 'm', 0.01, 10.0),
-    ParameterSpec('single_camera_delay', 0.1, 'a pixel from one camera steers the eyes only '
+    ParameterSpec('single_camera_delay', 0.2, 'a pixel from one camera steers the eyes only '
                   "when neither a target point nor the other camera's pixel arrived for this "
                   'long', 's', 0.0, 5.0),
     ParameterSpec('single_camera_gain', 0.8, 'fraction of the pixel offset one look-and-move '
                   'step of the eyes corrects (1: all at once)', '', 0.05, 1.0),
+    ParameterSpec('prediction_gap', 0.06, 'when no target point arrived for this long, '
+                  'cycles continue on the predicted target at this period (0: never)', 's',
+                  0.0, 1.0),
     ParameterSpec('max_stamp_age', 1.0, 'target points and pixels older than this (node '
                   'clock) are dropped', 's', 0.01, 10.0),
     ParameterSpec('max_stamp_future', 0.1, 'target points and pixels stamped further ahead of '
@@ -78,15 +81,16 @@ CONTROLLER_PARAMETERS = (
 class ControllerConfig:
     """Validated values of :data:`CONTROLLER_PARAMETERS` (see their descriptions)."""
 
-    target_timeout: float = 0.5
+    target_timeout: float = 1.0
     approach_distance: float = 0.6
     actuation_lead: float = 0.05
     velocity_window: float = 0.3
     velocity_deadband: float = 0.03
     max_target_speed: float = 2.0
     jump_distance: float = 0.15
-    single_camera_delay: float = 0.1
+    single_camera_delay: float = 0.2
     single_camera_gain: float = 0.8
+    prediction_gap: float = 0.06
     max_stamp_age: float = 1.0
     max_stamp_future: float = 0.1
 
@@ -299,13 +303,15 @@ class GazeController:
         self.last_point_stamp = None     # stamp of the newest target point
         self.last_point_time = None      # node clock when it arrived
         self.last_pixel_stamp = {}       # side -> stamp of that camera's newest pixel
-        self.last_cycle_stamp = None
+        self.desired_offsets = {}        # side -> image offset (px) of the last desired pose
+        self.last_cycle_time = None      # node clock of the last solved cycle
         self.lost = True
         self.level = 'idle' if self.mode == 'idle' else 'lost'
         self.last_head = None
         self.last_errors = (math.nan, math.nan, math.nan)
         self._heading_lock = None
         self._needs_reset = True
+        self.head_velocity = None
 
     # -- configuration -----------------------------------------------------------------------
 
@@ -343,8 +349,24 @@ class GazeController:
     # -- inputs ------------------------------------------------------------------------------
 
     def on_joint_state(self, stamp, joints):
-        """A joint reading ``{name: (position, velocity)}`` at ``stamp`` (s); all 8 joints."""
+        """A joint reading ``{name: (position, velocity)}`` at ``stamp`` (s); all 8 joints.
+
+        A head joint that moved further than its max speed allows (a simulator reset, a
+        re-homed driver) restarts the strategy from the new pose and forgets the history.
+        """
+        latest = self.joints.latest()
+        if latest is not None:
+            t_prev, q_prev = latest
+            gap = max(stamp - t_prev, 0.0)
+            q = np.array([joints[n][0] for n in HEAD_JOINTS])
+            if np.any(np.abs(q - q_prev[:6]) > self.model.max_velocity * gap * 1.5 + 0.02):
+                self.joints.clear()
+                self.odometry.reset()
+                self.predictor.reset()
+                self._needs_reset = True
         self.joints.add(stamp, joints)
+        vel = np.array([joints[n][1] for n in HEAD_JOINTS])
+        self.head_velocity = tuple(float(v) for v in vel) if np.all(np.isfinite(vel)) else None
         (wl, vl), (wr, vr) = joints[WHEEL_JOINTS[0]], joints[WHEEL_JOINTS[1]]
         self.odometry.update(stamp, wl, wr, vl, vr)
 
@@ -379,26 +401,66 @@ class GazeController:
             else:
                 return None, 'stamp not newer than the previous point'
         pose_t = self.odometry.pose_at(stamp)
-        p_odom = from_frame(pose_t, point_base)
-        self.predictor.update(stamp, p_odom)
-        t_exec = now + self.cfg.actuation_lead
-        pose_exec = self.odometry.predict(t_exec)
-        target_exec = to_frame(pose_exec, self.predictor.predict(t_exec))
+        self.predictor.update(stamp, from_frame(pose_t, point_base))
         resumed = self.lost
         self.lost = False
         self.last_point_time = now
-        dt = 0.0 if self.last_point_stamp is None else stamp - self.last_point_stamp
         self.last_point_stamp = stamp
         if self.mode == 'idle':
             self.level = 'idle'
-            return CycleOutput(status=self._status(now, stamp, point_base, q))
+            return CycleOutput(status=self._status(now, point_base, q))
         if self._needs_reset or resumed:
             self.strategy.reset(q)
             self._needs_reset = False
             self._heading_lock = None
-            dt = 0.0
+            self.last_cycle_time = None
+        return self._cycle(now, stamp, pose_t, q, point_base)
+
+    def predict_cycle(self, now):
+        """Called periodically: a cycle on the predicted target while points are late.
+
+        The perception may skip frames (a busy machine); meanwhile the base keeps turning and
+        the target keeps moving, both known (odometry, velocity estimate), so the eyes keep
+        compensating instead of freezing. Returns a :class:`CycleOutput` or None.
+        """
+        if self.lost or self.mode == 'idle' or self.last_point_time is None:
+            return None
+        if self._needs_reset or self.odometry.stamp is None:
+            return None
+        gap = self.cfg.prediction_gap
+        if gap <= 0.0 or now - self.last_point_time < gap:
+            return None
+        if self.last_cycle_time is not None and now - self.last_cycle_time < gap:
+            return None
+        q = self.measured_head()
+        if q is None:
+            return None
+        stamp = self.odometry.stamp
+        pose = self.odometry.pose_at(stamp)
+        point_base = to_frame(pose, self.predictor.predict(stamp))
+        out = self._cycle(now, stamp, pose, q, point_base)
+        if isinstance(out, CycleOutput):
+            out.status['predicted'] = 1.0
+        return out
+
+    def _cycle(self, now, stamp, pose_t, q, point_base):
+        """Solve and command for the target predicted at ``now + actuation_lead``.
+
+        ``stamp`` / ``pose_t``: the instant (and base pose there) base goals are relative to;
+        ``point_base``: the target in base_link at ``stamp`` (for the status errors).
+        """
+        t_exec = now + self.cfg.actuation_lead
+        pose_exec = self.odometry.predict(t_exec)
+        target_exec = to_frame(pose_exec, self.predictor.predict(t_exec))
+        dt = 0.0 if self.last_cycle_time is None else now - self.last_cycle_time
+        self.last_cycle_time = now
         v, w = self.odometry.twist
-        cmd = self.strategy.solve(target_exec, q, BaseState(self.mode, w, v), dt, stamp)
+        c, s = math.cos(pose_exec[2]), math.sin(pose_exec[2])
+        vo = self.predictor.velocity
+        target_velocity = (c * vo[0] + s * vo[1], -s * vo[0] + c * vo[1], float(vo[2]))
+        cmd = self.strategy.solve(target_exec, q, BaseState(
+            self.mode, w, v, self.head_velocity, target_velocity,
+            max(0.0, t_exec - self.odometry.stamp)), dt, self.last_point_stamp)
         out = CycleOutput()
         head = np.asarray(cmd.head, dtype=float)
         if head.shape != (6,) or not np.all(np.isfinite(head)):
@@ -412,11 +474,13 @@ class GazeController:
         out.goal = self._goal(stamp, pose_t, pose_exec, cmd.base_yaw, cmd.base_forward)
         self.level = cmd.level
         self.last_head = clamped
+        offsets = self.geom.offsets_from_joints(clamped, target_exec)
+        if all(math.isfinite(v) for pair in offsets for v in pair):
+            self.desired_offsets = {'left': offsets[0], 'right': offsets[1]}
         out.desired = dict(zip(HEAD_JOINTS, clamped))
         out.desired['base_yaw'] = float(cmd.base_yaw)
         out.desired['base_forward'] = float(cmd.base_forward)
-        out.status = self._status(now, stamp, point_base, q, cmd)
-        self.last_cycle_stamp = stamp
+        out.status = self._status(now, point_base, q, cmd)
         return out
 
     def _goal(self, stamp, pose_t, pose_exec, yaw, forward):
@@ -476,9 +540,12 @@ class GazeController:
         cx = 0.5 * (w - 1) + ox
         cy = 0.5 * (h - 1) + oy
         gain = self.cfg.single_camera_gain
+        # Steer the pixel to where the eye policy wants it (for the last known depth), not to
+        # the centre: a symmetric pose keeps the target off-centre in each image.
+        du0, dv0 = self.desired_offsets.get(side, (0.0, 0.0))
         # Paper angles: pan positive right (u grows), tilt positive down (v grows).
-        d_pan = gain * math.atan2(u - cx, fx)
-        d_tilt = gain * math.atan2(v - cy, fy)
+        d_pan = gain * (math.atan2(u - cx, fx) - math.atan2(du0 - ox, fx))
+        d_tilt = gain * (math.atan2(v - cy, fy) - math.atan2(dv0 - oy, fy))
         hp, ht, lp, lt, rp, rt = self.geom.paper_from_joints(q_t)
         nhp, nht, *_ = self.geom.paper_from_joints(q_now)
         q_cmd = self.geom.joints_from_paper(nhp, nht, lp + d_pan, lt + d_tilt, rp + d_pan,
@@ -493,7 +560,7 @@ class GazeController:
         if self.lost:
             out.goal = (stamp, 0.0, 0.0)
         self._needs_reset = True
-        err = (abs(u - cx), abs(v - cy), math.hypot(d_pan, d_tilt) / gain)
+        err = (abs(u - cx - du0 + ox), abs(v - cy - dv0 + oy), math.hypot(d_pan, d_tilt) / gain)
         self.last_errors = err
         out.status = self.base_status(now)
         out.status.update({'single_camera': side, 'error_u_px': err[0], 'error_v_px': err[1],
@@ -536,7 +603,7 @@ class GazeController:
                 'level': self.level, 'target_age': self.target_age(now),
                 'target_lost': float(self.lost)}
 
-    def _status(self, now, stamp, point_base, q, cmd=None):
+    def _status(self, now, point_base, q, cmd=None):
         """Errors of the target as the cameras see it now (model), and the command's state."""
         status = self.base_status(now)
         (dul, dvl), (dur, dvr) = self.geom.offsets_from_joints(q, point_base)

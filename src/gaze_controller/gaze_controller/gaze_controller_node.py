@@ -99,6 +99,9 @@ class GazeControllerNode(Node):
         self.create_service(Trigger, 'gaze_controller/stop', self._on_stop)
         self.add_on_set_parameters_callback(self._on_parameters)
         self.create_timer(1.0 / status_rate, self._on_timer)
+        gap = params['prediction_gap']
+        if gap > 0.0:
+            self.create_timer(gap / 2.0, self._on_prediction_timer)
         self.get_logger().info(f'gaze_controller: mode {params["mode"]}, strategy '
                                f'{params["strategy"]}, eye policy {params["eye_policy"]}')
 
@@ -214,6 +217,9 @@ class GazeControllerNode(Node):
             self._publish(out)
         elif self.core.lost or self.core.mode == 'idle':
             self._publish_status(self.core.base_status(now), now)
+
+    def _on_prediction_timer(self):
+        self._publish(self.core.predict_cycle(self._now()))
 
     # -- outputs -----------------------------------------------------------------------------
 

@@ -28,6 +28,7 @@ from .geometry import HeadGeometry
 from .strategy import GazeCommand, GazeStrategy, ParameterSpec, register_strategy
 
 __all__ = [
+    'ramp_position',
     'solve_a_cos_b_sin',
     'head_pan_for_eye_limit',
     'head_tilt_for_eye_limit',
@@ -42,6 +43,50 @@ _DEG = math.pi / 180.0
 
 def _wrap(a):
     return math.atan2(math.sin(a), math.cos(a))
+
+
+def ramp_position(x0, v0, target, max_velocity, max_acceleration, dt):
+    """Position (rad) of a stepper joint ``dt`` s ahead on its way from (x0, v0) to ``target``.
+
+    The joint follows the time-optimal trapezoidal profile of ``robot.md``: accelerate at
+    ``max_acceleration`` up to ``max_velocity``, coast, brake to stop on the target (and come
+    back if it is too fast to stop in time).
+    """
+    x, v = float(x0), max(-max_velocity, min(max_velocity, float(v0)))
+    a_max = float(max_acceleration)
+    remaining = float(dt)
+    for _ in range(4):
+        if remaining <= 0.0:
+            break
+        e = target - x
+        if abs(e) < 1e-12 and abs(v) < 1e-12:
+            return target
+        s = 1.0 if (e > 0.0 or (e == 0.0 and v < 0.0)) else -1.0
+        e, w = s * e, s * v
+        overshoot = w > 0.0 and w * w / (2.0 * a_max) > e
+        if overshoot:
+            segs = [(w / a_max, -a_max)]  # too fast: brake past the target, replan after
+        else:
+            vp = math.sqrt(max(0.0, (2.0 * a_max * e + w * w) / 2.0))
+            coast = 0.0
+            if vp > max_velocity:
+                vp = max_velocity
+                coast = (e - (2.0 * vp * vp - w * w) / (2.0 * a_max)) / vp
+            segs = [((vp - w) / a_max, a_max), (max(coast, 0.0), 0.0), (vp / a_max, -a_max)]
+        for duration, acc in segs:
+            step = min(duration, remaining)
+            if step <= 0.0:
+                continue
+            x += s * (w * step + 0.5 * acc * step * step)
+            w += acc * step
+            v = s * w
+            remaining -= step
+            if remaining <= 0.0:
+                break
+        else:
+            if not overshoot:
+                return target  # the whole move fits in dt: at rest on the target
+    return x
 
 
 def solve_a_cos_b_sin(A, B, C):
@@ -120,6 +165,11 @@ class HierarchyParams:
         self.head_tilt_max = float(g[p + 'head_tilt_max'])
         self.base_turn_gate = float(g[p + 'base_turn_gate'])
         self.base_deadband = float(g[p + 'base_deadband'])
+        self.base_release = float(g[p + 'base_release'])
+        self.base_gain = float(g[p + 'base_gain'])
+        self.base_max_rate = float(g[p + 'base_max_rate'])
+        self.base_acceleration = float(g[p + 'base_acceleration'])
+        self.base_goal_horizon = float(g[p + 'base_goal_horizon'])
         self.face_tolerance = float(g[p + 'face_tolerance'])
         self.approach_max_yaw = float(g[p + 'approach_max_yaw'])
         self.stop_tolerance = float(g[p + 'approach_stop_tolerance'])
@@ -191,6 +241,19 @@ class HierarchyStrategy(GazeStrategy):
               'measured neck pan is within this of its limit', 'rad', 0.0, 0.2),
         _spec('base_deadband', 0.5 * _DEG, 'excess head pan below which the base does not '
               'start turning (it keeps turning down to zero once started)', 'rad', 0.0, 0.2),
+        _spec('base_release', 2.0 * _DEG, 'a turning base stops only once the head would '
+              'need this much less than its pan limit (below it the base eases off smoothly)',
+              'rad', 0.0, 0.2),
+        _spec('base_gain', 1.5, 'track: base yaw rate per radian of excess head pan, on top '
+              "of the target's own angular rate", '1/s', 0.0, 50.0),
+        _spec('base_max_rate', 1.5, 'track: largest base yaw rate asked for (<= the '
+              "base_driver's max_yaw_rate)", 'rad/s', 0.01, 10.0),
+        _spec('base_acceleration', 2.5, "track: the base_driver's yaw_acceleration, to "
+              'turn a yaw rate into a goal distance (too high: the base slows between goals)',
+              'rad/s^2', 0.01, 100.0),
+        _spec('base_goal_horizon', 0.02, 'track: a base goal covers this long at the asked '
+              'rate before braking (about half a cycle: longer makes the time-optimal '
+              'profile speed up, shorter makes it sag between goals)', 's', 0.0, 2.0),
         _spec('face_tolerance', 1.0 * _DEG, 'approach: bearing of the target (and neck pan) '
               'below which the robot counts as facing it and starts driving', 'rad',
               0.001, 0.2),
@@ -199,8 +262,9 @@ class HierarchyStrategy(GazeStrategy):
               0.0, 3.2),
         _spec('approach_stop_tolerance', 0.01, 'approach: remaining distance below which the '
               'robot counts as arrived and holds', 'm', 0.0, 0.2),
-        _spec('eye_head_lead', 0.05, 'the eyes are solved for the head pose this far ahead '
-              '(the neck moves at its max speed toward its command meanwhile)', 's', 0.0, 0.5),
+        _spec('eye_head_lead', 0.05, 'the eyes are solved for the neck pose this far ahead '
+              'on its stepper profile toward its command (0: the measured pose)', 's',
+              0.0, 0.5),
     )
 
     def __init__(self, model, params):
@@ -211,10 +275,16 @@ class HierarchyStrategy(GazeStrategy):
         self._pan_active = False
         self._tilt_active = False
         self._base_active = False
+        self._base_side = 1.0
+        self._base_diag = {}
         self._phase = 'turn'
         self._mode = None
         self._eye_ref = (0.0, 0.0)
         self._neck_speed = (float(model.max_velocity[0]), float(model.max_velocity[1]))
+        joints = model.description.joints
+        self._neck_accel = (float(joints['neck_pan'].max_acceleration),
+                            float(joints['neck_tilt'].max_acceleration))
+        self._head_velocity = None
 
     def reset(self, q_measured):
         """Hold the measured head (6,) (rad) as the current command; levels disengaged."""
@@ -241,13 +311,17 @@ class HierarchyStrategy(GazeStrategy):
             return ml if ml[0] <= mr[0] else mr
         return ml if ml[0] > mr[0] else mr
 
-    def _pan_toward(self, p_robot, head_pan, head_tilt, side):
-        """A.4 head pan (paper, rad) toward ``side``, or None if no root turns that way."""
+    def _pan_toward(self, p_robot, head_pan, head_tilt, side, toward_only=True):
+        """A.4 head pan (paper, rad) toward ``side``, or None if no root turns that way.
+
+        With ``toward_only`` False the root may also turn away (the signed excess the base
+        follows once it turns).
+        """
         module = self._limiting_module(side)
         tan_limit = side * math.tan(self.cfg.eye_pan_limit)
         best = None
         for a, res in head_pan_for_eye_limit(p_robot, head_tilt, module, tan_limit):
-            if (a - head_pan) * side <= 0.0:
+            if toward_only and (a - head_pan) * side <= 0.0:
                 continue
             h = HeadGeometry.head_from_robot(p_robot, a, head_tilt)
             if h[2] - module[2] <= 0.0:
@@ -324,12 +398,48 @@ class HierarchyStrategy(GazeStrategy):
         return ht
 
     def _eye_head(self, hp_meas, ht_meas, hp_cmd, ht_cmd):
-        """The head pose the eyes are solved for: measured, moved toward the command."""
+        """The head pose the eyes are solved for: the neck ``eye_head_lead`` s ahead.
+
+        The neck is slower than the eyes: while it moves, eyes solved for its final pose would
+        overshoot and eyes solved for its measured pose would lag. Its stepper profile from the
+        measured position and velocity toward the command tells where it will be.
+        """
         lead = self.cfg.eye_head_lead
-        vp, vt = self._neck_speed
-        dp = max(-vp * lead, min(vp * lead, hp_cmd - hp_meas))
-        dt = max(-vt * lead, min(vt * lead, ht_cmd - ht_meas))
-        return hp_meas + dp, ht_meas + dt
+        if lead <= 0.0:
+            return hp_meas, ht_meas
+        (vmp, vmt), (amp, amt) = self._neck_speed, self._neck_accel
+        vel = self._head_velocity
+        # Paper pan is the negative of the URDF pan: so is its velocity.
+        vp, vt = (0.0, 0.0) if vel is None else (-float(vel[0]), float(vel[1]))
+        return (ramp_position(hp_meas, vp, hp_cmd, vmp, amp, lead),
+                ramp_position(ht_meas, vt, ht_cmd, vmt, amt, lead))
+
+    def _base_turn(self, excess, side, target_base, base_state):
+        """Base rotation goal (REP-103 yaw, rad) that turns the base at a steady rate.
+
+        A position goal resent every cycle would make the base chase its own latency (turn,
+        stop, turn). Instead the goal asks for a yaw rate: the target's angular rate about the
+        robot (feed-forward) plus ``base_gain`` times the excess, expressed as the distance the
+        base covers at that rate over ``base_goal_horizon`` plus its braking distance, so the
+        driver's profile cruises at that rate until the next goal. It never asks to turn back.
+        """
+        cfg = self.cfg
+        rate_ff = 0.0
+        v = base_state.target_velocity
+        x, y = float(target_base[0]), float(target_base[1])
+        r2 = x * x + y * y
+        if v is not None and r2 > 1e-6:
+            rate_ff = (x * v[1] - y * v[0]) / r2
+        # Paper pan is positive to the right; base yaw (REP-103) to the left.
+        direction = -side
+        rate = rate_ff + cfg.base_gain * (-excess)
+        rate = direction * min(max(direction * rate, 0.0), cfg.base_max_rate)
+        goal = rate * cfg.base_goal_horizon + rate * abs(rate) / (2.0 * cfg.base_acceleration)
+        # The driver's time-optimal profile cruises only when the goal lies one braking
+        # distance ahead of the base *now*; the instant solved for is ``lead`` later.
+        goal -= base_state.yaw_rate * base_state.lead
+        self._base_diag = {'base_excess': excess, 'base_rate_ff': rate_ff, 'base_rate': rate}
+        return goal if goal != 0.0 else direction * 1e-9
 
     # -- solve -------------------------------------------------------------------------------
 
@@ -339,6 +449,7 @@ class HierarchyStrategy(GazeStrategy):
         hp_meas, ht_meas, *_ = geom.paper_from_joints(q_measured)
         p_robot = geom.robot_from_base(target_base)
         mode = base_state.mode
+        self._head_velocity = base_state.head_velocity
         if mode != self._mode:
             self._phase = 'turn'
             self._base_active = False
@@ -364,14 +475,26 @@ class HierarchyStrategy(GazeStrategy):
         ht_cmd = max(-tilt_lim, min(tilt_lim, ht_new))
         excess = hp_new - hp_cmd
         base_yaw = 0.0
-        at_limit = abs(hp_meas - math.copysign(pan_lim, excess)) <= cfg.base_turn_gate
-        if mode == 'track' and excess != 0.0 and at_limit:
-            if self._base_active or abs(excess) > cfg.base_deadband:
-                self._base_active = True
-                # Paper pan is positive to the right; base yaw (REP-103) to the left.
-                base_yaw = -excess
-        else:
+        if mode != 'track':
             self._base_active = False
+        elif self._base_active:
+            # Engaged: follow the excess (slightly negative too, so the base slows down
+            # smoothly instead of braking on every noisy sample) until the target has clearly
+            # come back inside the head's range.
+            side = self._base_side
+            a = self._pan_toward(p_robot, hp, ht_cmd, side, toward_only=False)
+            raw_excess = (hp_new if a is None else a) - side * pan_lim
+            if raw_excess * side < -cfg.base_release:
+                self._base_active = False
+            else:
+                hp_cmd = side * pan_lim
+                base_yaw = self._base_turn(raw_excess, side, target_base, base_state)
+        elif excess != 0.0 and abs(excess) > cfg.base_deadband:
+            at_limit = abs(hp_meas - math.copysign(pan_lim, excess)) <= cfg.base_turn_gate
+            if at_limit:
+                self._base_active = True
+                self._base_side = math.copysign(1.0, excess)
+                base_yaw = self._base_turn(excess, self._base_side, target_base, base_state)
         self._head = (hp_cmd, ht_cmd)
         return self._command(p_robot, hp_meas, ht_meas, hp_cmd, ht_cmd, base_yaw, 0.0,
                              eye_check=eye, gammas=(gamma_p, gamma_t))
@@ -397,6 +520,8 @@ class HierarchyStrategy(GazeStrategy):
             'eye_reason': eye.reason, 'head_pan_engaged': float(self._pan_active),
             'head_tilt_engaged': float(self._tilt_active),
         }
+        if base_yaw != 0.0:
+            diag.update(self._base_diag)
         if eye_check is not None:
             diag['eyes_suffice'] = float(eye_check.ok and not (
                 self._pan_active or self._tilt_active))

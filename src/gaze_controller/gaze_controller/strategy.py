@@ -76,11 +76,20 @@ class BaseState:
     ``mode`` is ``'track'`` (in-situ: the base may only rotate) or ``'approach'`` (rotate to
     face the target, then drive straight). ``yaw_rate`` (rad/s, positive left) and
     ``forward_velocity`` (m/s) are the measured base motion, zero when unknown.
+    ``head_velocity`` holds the measured head joint velocities (6,) (rad/s, HEAD_JOINTS order)
+    from ``joint_states``, or None when unknown. ``target_velocity`` is the controller's
+    estimate of the target's own velocity (3,) (m/s, base_link axes at the instant solved
+    for, the base's motion removed), or None when unknown. ``lead`` (s) is how far the instant
+    solved for lies after the newest joint state: the base turns by about ``yaw_rate * lead``
+    meanwhile (a goal meant relative to the base *now* subtracts it).
     """
 
     mode: str = 'track'
     yaw_rate: float = 0.0
     forward_velocity: float = 0.0
+    head_velocity: tuple = None
+    target_velocity: tuple = None
+    lead: float = 0.0
 
 
 @dataclass
@@ -93,7 +102,9 @@ class GazeCommand:
         Desired head joint positions (rad, HEAD_JOINTS order, URDF signs), inside the joint
         ranges (the controller clamps again and reports if a strategy does not).
     base_yaw : float
-        Desired base rotation (rad, positive left) relative to base_link at the target's stamp.
+        Desired base rotation (rad, positive left) relative to base_link at the instant the
+        target was given for (``solve``'s ``target_base``); the controller re-expresses it
+        relative to base_link at the goal's stamp. Zero together with ``base_forward``: stop.
     base_forward : float
         Desired straight run (m) after the rotation, relative to the same base_link.
     level : str
@@ -138,7 +149,8 @@ class GazeStrategy:
         Parameters
         ----------
         target_base : ndarray, shape (3,)
-            Target position (m) in base_link at the instant ``t`` (s).
+            Target position (m) in base_link, predicted for the instant the commands act
+            (``base_state.lead`` after the newest joint state).
         q_measured : ndarray, shape (6,)
             Measured head joints (rad) at that instant.
         base_state : BaseState
@@ -146,7 +158,7 @@ class GazeStrategy:
         dt : float
             Time (s) since the previous call (0 on the first call after ``reset``).
         t : float
-            The target's stamp (s).
+            The stamp (s) of the newest target point.
 
         Returns
         -------
