@@ -4,8 +4,9 @@ One node process (the project's parameter file, simulated time) is fed by a prob
 publishes `clock`, `joint_states`, both `camera_info` and both images rendered by the
 simulator's renderer; the probe records `target/point`, the pixel topics, the status and a
 debug image. That node subscribes reliably (``reliable_images``) so that every image the probe
-sends arrives and each case is decided by the node, not by the transport; a second node with
-the default sensor-data profile shows that profile works too.
+sends arrives and each case is decided by the node, not by the transport; a second, fresh
+node with the default sensor-data profile shows the missing-camera_info case and that the
+profile works too.
 """
 
 import math
@@ -249,14 +250,17 @@ def test_image_data_not_matching_its_header_is_dropped(rig):
     bad_pair(rig, 'bad_image', publish, count=2)
 
 
-def test_invalid_camera_info_leaves_the_camera_without_intrinsics(rig):
-    def publish(t):
-        rig.camera_info(t, k=[0.0] * 9)
-        # Let the bad camera_info land before the images (one topic each, no ordering).
-        wait_for(lambda: 'focal lengths must be positive' in rig.node.output(), 5.0,
-                 'camera_info warning')
-        rig.publish_images(t, rig.render(Q, BOTH))
-    assert 'camera_info' in bad_pair(rig, 'no_camera_info', publish, count=2)['message']
+def test_invalid_camera_info_is_dropped_and_the_last_valid_one_kept(rig):
+    t = rig.advance()
+    rig.camera_info(t, k=[0.0] * 9)
+    # Let the bad camera_info land before the images (one topic each, no ordering).
+    wait_for(lambda: 'focal lengths must be positive' in rig.node.output(), 5.0,
+             'camera_info warning')
+    rig.publish_images(t, rig.render(Q, BOTH))
+    rig.wait_outcome(t, 'ok')
+    wait_for(lambda: rig.at(rig.point, t), 5.0, 'target/point')
+    msg = rig.at(rig.point, t)[0]
+    assert np.linalg.norm(np.array([msg.point.x, msg.point.y, msg.point.z]) - BOTH) < 0.01
 
 
 def test_images_much_newer_than_the_joint_states_are_dropped_as_stale(rig):
@@ -316,19 +320,32 @@ def test_bad_joint_states_are_dropped_and_do_not_move_the_point(rig, names, posi
 
 def test_drop_warnings_name_their_reason(rig):
     out = rig.node.output()
-    for reason in ('size_mismatch', 'encoding', 'no_camera_info', 'joint_state_stale',
-                   'image_older_than_joint_buffer', 'bad_joint_state', 'bad_stamp'):
+    for reason in ('size_mismatch', 'encoding', 'bad_image', 'bad_camera_info',
+                   'joint_state_stale', 'image_older_than_joint_buffer', 'bad_joint_state',
+                   'bad_stamp'):
         assert f'stereo_perception.{reason}' in out, reason
 
 
-def test_node_with_the_default_sensor_qos_triangulates():
+def test_fresh_node_drops_images_without_camera_info_then_triangulates_with_default_qos():
     domain = new_domain_id()
     node = NodeProcess('stereo_perception', 'stereo_perception', domain)
     probe = Probe(domain, name='stereo_perception_default_qos')
     rig = None
     try:
         rig = Rig(probe, node, debug=False)
-        # Best effort may lose an image of a burst: a few pairs, like a camera stream.
+        # No camera_info yet. Best effort may lose an image of a burst: send a few pairs.
+        status = None
+        for _ in range(10):
+            t = rig.advance()
+            rig.publish_images(t, rig.render(Q, BOTH))
+            try:
+                (status, *_) = rig.wait_outcome(t, 'no_camera_info', timeout=3.0)
+                break
+            except TimeoutError:
+                continue
+        assert status is not None, 'no image reached the node'
+        assert 'camera_info received yet' in status['message']
+        assert rig.at(rig.point, t) == []
         t, msg = triangulated(rig, Q, BOTH, attempts=10)
         got = np.array([msg.point.x, msg.point.y, msg.point.z])
         assert np.linalg.norm(got - BOTH) < 0.01

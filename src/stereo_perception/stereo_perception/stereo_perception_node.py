@@ -187,7 +187,7 @@ class StereoPerceptionNode(Node):
         try:
             self._perception.set_camera_info(side, msg.k, msg.d, msg.width, msg.height)
         except ValueError as exc:
-            self._perception.intrinsics[side] = None
+            # The last valid intrinsics stay: a garbled message says nothing about the lens.
             self._warn('bad_camera_info', f'{side} camera_info: {exc}')
 
     def _on_joint_state(self, msg):
