@@ -76,13 +76,11 @@ UNPAIRED = 'unpaired'
 
 @dataclass(frozen=True)
 class ImageOutcome:
-    """One image after detection: ``detection`` (or None), ``reason`` if it was dropped."""
+    """One image after detection: its side, stamp (s) and ``detection`` (None: not seen)."""
 
     side: str
     stamp: float
     detection: object = None
-    reason: str | None = None
-    message: str = ''
 
 
 @dataclass

@@ -34,7 +34,8 @@ from head_kinematics.ros_utils import (array_from_image, COMMAND_QOS, declare_pa
                                        stamp_problem, stamp_to_sec)
 
 from .detectors import DETECTORS, make_detector
-from .pipeline import annotate, OUTPUT_FRAMES, SIDES, StereoPerception
+from .pipeline import (annotate, LEFT_ONLY, NOT_SEEN, OUTPUT_FRAMES, RIGHT_ONLY, SIDES,
+                       StereoPerception)
 
 __all__ = ['StereoPerceptionNode', 'main']
 
@@ -259,7 +260,7 @@ class StereoPerceptionNode(Node):
             self._point_pub.publish(msg)
             self._publish_status(stamp, DiagnosticStatus.OK, 'ok', 'target triangulated', values)
         else:
-            seen_once = outcome.reason in ('left_only', 'right_only', 'not_seen')
+            seen_once = outcome.reason in (LEFT_ONLY, RIGHT_ONLY, NOT_SEEN)
             if not seen_once:
                 self._warn(outcome.reason, outcome.message)
             self._publish_status(stamp, DiagnosticStatus.OK if seen_once else
