@@ -46,7 +46,7 @@ gaze_controller:
       eye_head_lead: 0.05                      # [s] eyes solved for the neck this far ahead
     # Strategy virtual_mechanism (paper 001, gaze_math.md B): both eyes' virtual links on the
     # target, weighted pseudo-inverse over the branching tree, a secondary task in the null
-    # space. The target velocity fit uses the shared velocity_window / jump_distance above.
+    # space. Target prediction and velocity come from the shared parameters above.
     virtual_mechanism:
       include_base: true               # base yaw is a (costly) joint of the tree
       # W diagonal: [base_yaw, neck_pan, neck_tilt, left_eye_pan, left_eye_tilt, left_length,
@@ -67,7 +67,6 @@ gaze_controller:
       max_length: 20.0                 # [m]
       velocity_scale: 0.95             # [-] fraction of each joint's max speed commanded
       max_base_rate: 1.0               # [rad/s]
-      perception_latency: 0.03         # [s] image stamp to target point (+ actuation_lead)
       max_base_lead: 0.5               # [rad] base goal ahead of the measured heading
       base_yaw_acceleration: 2.5       # [rad/s^2] base_driver's yaw_acceleration
       resync_threshold: 0.15           # [rad] command lead over the measured joints

@@ -43,10 +43,9 @@ def random_configuration(model, rng):
 
 
 def simulate(model, target_fn, duration, controller=None, true_model=None, base_lag=0.3,
-             **options):
+             feedforward=True, **options):
     """Closed loop; returns dict of arrays: t, error (px, worse eye), q (N, 6), heading."""
     true_model = true_model or model
-    options.setdefault('frame_lead', 1.0 / RATE)
     ctrl = controller or VirtualMechanismController(model, **options)
     q = np.zeros(6)
     heading, yaw_rate = 0.0, 0.0
@@ -57,7 +56,11 @@ def simulate(model, target_fn, duration, controller=None, true_model=None, base_
         t = k * dt
         # As the controller does: target and base predicted to the end of the cycle.
         target_base = rot_z(-(heading + yaw_rate * dt)) @ target_fn(t + dt)
-        step = ctrl.step(target_base, q, yaw_rate, 0.0 if k == 0 else dt, t)
+        h = 1e-4
+        velocity = rot_z(-(heading + yaw_rate * dt)) @ (
+            target_fn(t + dt + h) - target_fn(t + dt - h)) / (2 * h)
+        step = ctrl.step(target_base, q, 0.0 if k == 0 else dt, yaw_rate,
+                         velocity if feedforward else None, dt)
         q = q + np.clip(step.head - q, -true_model.max_velocity * dt,
                         true_model.max_velocity * dt)
         yaw_rate = float(np.clip(step.base_yaw / base_lag, -1.0, 1.0))
@@ -201,9 +204,9 @@ def test_moving_target_is_followed_without_steady_lag(model):
         return np.array([1.5, -0.4 + 0.15 * t, 1.25 + 0.03 * t])
     run = simulate(model, target, 4.0, include_base=False, weights=DEFAULT_WEIGHTS[1:])
     assert run['error'][-30:].max() < 0.5
-    # Without the velocity feedforward the same loop lags (K_p alone): the test can fail.
+    # Without the velocity feedforward the same loop lags behind (K_p alone).
     lagging = simulate(model, target, 4.0, include_base=False, weights=DEFAULT_WEIGHTS[1:],
-                       velocity_window=0.05)
+                       feedforward=False)
     assert lagging['error'][-30:].mean() > 2.0 * run['error'][-30:].mean() + 0.5
 
 

@@ -38,13 +38,12 @@ Design decisions:
   ``J W^-1/2`` falls below ``singular_threshold`` times its value at the nominal pose (home, a
   target 1.5 m ahead); ``lambda_max = max_damping`` times that nominal value. The null-space
   projector is always the exact (undamped, rank-truncated) one.
-* Target: the controller around the strategy already predicts the target to the instant the
-  commands act (``actuation_lead``). The velocity ``r_dot`` is the controller's least-squares
-  line fit (:class:`~gaze_controller.controller.TargetPredictor`, the shared
-  ``velocity_window``, ``velocity_deadband``, ``max_target_speed``, ``jump_distance``) over the
-  points the strategy receives, in a frame that does not turn with the base (the measured base
-  yaw rate is integrated). For a target moving at constant velocity the fit is exact, so the
-  feedforward leaves no steady lag.
+* Target: the controller around the strategy predicts the target to the instant the commands
+  act (``actuation_lead``) and estimates its velocity ``r_dot`` by a least-squares line over
+  the last ``velocity_window`` s of points, in odometry (the base's own turn removed; see
+  :class:`~gaze_controller.controller.TargetPredictor`); the strategy takes both from there.
+  For a target moving at constant velocity the fit is exact, so the feedforward leaves no
+  steady lag.
 * Timing: a command sent now must be the pose for the target it was given. With the
   feedforward integrated over the cycle, the internal state would run one cycle ahead, so the
   error term uses the target one cycle back along its velocity relative to the turning base:
@@ -63,7 +62,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controller import TargetPredictor
 from .strategy import GazeCommand, GazeStrategy, ParameterSpec, register_strategy
 
 __all__ = [
@@ -282,9 +280,7 @@ class VirtualMechanismController:
                  project_null_space=True,
                  singular_threshold=0.05, max_damping=0.05, min_length=0.1, max_length=20.0,
                  max_length_rate=10.0, velocity_scale=0.95, max_base_rate=1.0,
-                 max_base_lead=0.5, base_yaw_acceleration=2.5, frame_lead=0.08,
-                 velocity_window=0.3, velocity_deadband=0.03,
-                 max_target_speed=2.0, jump_distance=0.15, resync_threshold=0.15,
+                 max_base_lead=0.5, base_yaw_acceleration=2.5, resync_threshold=0.15,
                  max_dt=0.2):
         self.model = model
         self.include_base = bool(include_base)
@@ -320,11 +316,8 @@ class VirtualMechanismController:
         if base_yaw_acceleration <= 0.0:
             raise ValueError(f'base_yaw_acceleration must be > 0, got {base_yaw_acceleration}')
         self.base_yaw_acceleration = float(base_yaw_acceleration)
-        self.frame_lead = float(frame_lead)
         self.resync_threshold = float(resync_threshold)
         self.max_dt = float(max_dt)
-        self.track = TargetPredictor(velocity_window, velocity_deadband, max_target_speed,
-                                     jump_distance)
         off = 1 if self.include_base else 0
         self._head_idx = np.array(_HEAD_FROM_VM) + off
         self._len_idx = np.array(_LENGTHS_FROM_VM) + off
@@ -344,13 +337,12 @@ class VirtualMechanismController:
         return np.clip(self.model.vm_lengths(q_head, target), self.min_length, self.max_length)
 
     def reset(self, q_head):
-        """Continue from head joints ``q_head`` (6,) (rad): no lead, no track, lengths unset."""
+        """Continue from head joints ``q_head`` (6,) (rad): no lead, lengths unset, nod phase 0."""
         self.q_c = np.array(q_head, dtype=float)
         self.lengths = None
         self.heading = 0.0
         self.commanded_heading = None
-        self.t0 = None
-        self.track.reset()
+        self.phase_time = 0.0
 
     def _null_rates(self, q_vm, phase_time, target):
         rates = np.zeros_like(q_vm)
@@ -384,22 +376,23 @@ class VirtualMechanismController:
         # q_c stays inside the ranges, so standing still is always allowed.
         return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
 
-    def step(self, target_base, q_measured, yaw_rate, dt, t):
+    def step(self, target_base, q_measured, dt, yaw_rate=0.0, target_velocity=None, lead=0.0):
         """One control cycle; returns a :class:`VmStep`.
 
-        ``target_base`` (3,) m in base_link at ``t`` (s); ``q_measured`` (6,) rad at ``t``;
-        ``yaw_rate`` the measured base yaw rate (rad/s); ``dt`` s since the previous call.
+        ``target_base`` (3,) m in base_link at the instant the commands act, ``lead`` s after
+        the newest joint state; ``q_measured`` (6,) rad; ``dt`` s since the previous cycle;
+        ``yaw_rate`` the measured base yaw rate (rad/s); ``target_velocity`` (3,) m/s the
+        target's own velocity in the same base_link axes (None: still).
         """
         target_base = np.asarray(target_base, dtype=float)
         q_measured = np.asarray(q_measured, dtype=float)
         dt = min(max(float(dt), 0.0), self.max_dt)
-        if self.t0 is None:
-            self.t0 = float(t)
-        # Measured base motion: the heading, in a frame that does not turn with the base, of
-        # base_link at the target's stamp, and of the frame target_base is given in (the
-        # controller predicts the base ``frame_lead`` s on at the measured rate).
+        yaw_rate = float(yaw_rate)
+        self.phase_time += dt
+        # Headings in a frame that does not turn with the base: the base now (the measured
+        # rate integrated) and the base at the instant target_base is given for.
         self.heading += yaw_rate * dt
-        frame_heading = self.heading + yaw_rate * self.frame_lead
+        frame_heading = self.heading + yaw_rate * float(lead)
         if self.commanded_heading is None:
             self.commanded_heading = frame_heading
         self.commanded_heading = float(np.clip(self.commanded_heading,
@@ -408,9 +401,7 @@ class VirtualMechanismController:
         lead = self.q_c - q_measured
         self.q_c = q_measured + np.clip(lead, -self.resync_threshold, self.resync_threshold)
 
-        c, s = np.cos(frame_heading), np.sin(frame_heading)
-        to_ground = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-        r_dot = to_ground.T @ self.track.update(float(t), to_ground @ target_base)
+        r_dot = np.zeros(3) if target_velocity is None else np.asarray(target_velocity, float)
         r = target_base
         if self.lengths is None:
             self.lengths = self._lengths_towards(self.q_c, r)
@@ -425,7 +416,7 @@ class VirtualMechanismController:
         task_error = np.concatenate([behind - tips[0], behind - tips[1]])
         task_rate = np.tile(r_dot, 2) + self.gain * task_error
         q_vm = self._vm_vector()
-        null_rate = self._null_rates(q_vm, float(t) - self.t0, r)
+        null_rate = self._null_rates(q_vm, self.phase_time, r)
         period = dt if dt > 0.0 else 1.0 / 30.0
         lo, hi = self._rate_bounds(period)
         solve = dict(project=self.project_null_space,
@@ -538,10 +529,6 @@ class VirtualMechanismStrategy(GazeStrategy):
                       'acceleration: the base goal leads the commanded heading by the stopping '
                       'distance of the commanded rate, so the time-optimal profile cruises at '
                       'that rate', unit='rad/s^2', min_value=0.1, max_value=20.0),
-        ParameterSpec(_P + 'perception_latency', 0.03, "Typical time from the images' stamp "
-                      "to the target point's arrival; with actuation_lead it says how far "
-                      'ahead of the stamp the controller predicts the base frame of a target',
-                      unit='s', min_value=0.0, max_value=0.5),
         ParameterSpec(_P + 'max_base_lead', 0.5, 'Largest base goal ahead of the measured '
                       'heading (anti-windup while the base accelerates)', unit='rad',
                       min_value=0.0, max_value=3.2),
@@ -567,10 +554,6 @@ class VirtualMechanismStrategy(GazeStrategy):
         if weights.shape != (9,):
             raise ValueError(f'{_P}weights must have 9 values '
                              f'{list(vm_joint_names(True))}, got {list(weights)}')
-        # The target-velocity fit shares the controller's parameters.
-        shared = {name: float(self.params.get(name, default)) for name, default in (
-            ('velocity_window', 0.3), ('velocity_deadband', 0.03), ('max_target_speed', 2.0),
-            ('jump_distance', 0.15))}
         include_base = bool(p['include_base'])
         if not include_base:
             weights = weights[1:]
@@ -586,10 +569,7 @@ class VirtualMechanismStrategy(GazeStrategy):
                 velocity_scale=p['velocity_scale'], max_base_rate=p['max_base_rate'],
                 max_base_lead=p['max_base_lead'],
                 base_yaw_acceleration=p['base_yaw_acceleration'],
-                frame_lead=float(self.params.get('actuation_lead', 0.05))
-                + p['perception_latency'],
-                resync_threshold=p['resync_threshold'],
-                **shared)
+                resync_threshold=p['resync_threshold'])
         except ValueError as exc:
             raise ValueError(f'{_P}*: {exc}') from None
         self.control_model = model
@@ -608,7 +588,13 @@ class VirtualMechanismStrategy(GazeStrategy):
         if q_measured.shape != (6,) or not np.all(np.isfinite(q_measured)):
             raise ValueError(f'q_measured must be 6 finite numbers (rad), got {q_measured}')
         before = self.controller.q_c.copy()
-        step = self.controller.step(target_base, q_measured, base_state.yaw_rate, dt, t)
+        velocity = base_state.target_velocity
+        if velocity is not None:
+            velocity = np.asarray(velocity, dtype=float)
+            if velocity.shape != (3,) or not np.all(np.isfinite(velocity)):
+                velocity = None
+        step = self.controller.step(target_base, q_measured, dt, base_state.yaw_rate, velocity,
+                                    base_state.lead)
         moved = np.abs(step.head - before)
         step_size = self.control_model.step
         if self.controller.include_base and abs(step.base_yaw) > step_size[0]:
