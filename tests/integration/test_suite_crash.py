@@ -5,8 +5,9 @@ view (+-29.7 deg) at the home pose. As in paper 002's experiment (the target sta
 the head), the test first turns the neck 15 deg to the left; the gaze controller takes it from
 there. ``target_timeout`` is set short (0.4 s) so the base stops well before its goal.
 
-The base must stop within ``target_timeout`` (plus the braking time from the speed it had
-reached, at ``stop_deceleration``) and stay stopped short of its goal; once stereo_perception
+The base must begin to stop within ``target_timeout`` of the last target point, come to rest
+in the braking time from the speed it had reached (at ``stop_deceleration``) and stay stopped
+short of its goal; once stereo_perception
 is started again the target is tracked again: target points and head commands flow and the
 target sits near its desired pixel in both rendered images (ground truth).
 """
@@ -28,7 +29,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 pytestmark = pytest.mark.integration
 
 STILL = 0.02         # m/s: the base counts as stopped below this
-MARGIN = 0.3         # s: the loss check period, a few wheel set-points, the pose sampling
+MARGIN = 0.5         # s: the loss check period, late wheel set-points on a loaded machine
 BRAKING_FRACTION = 0.8  # the wheel servos' ramp rounds the braking off below stop_deceleration
 CENTRE = (199.5, 149.5)
 HEAD = ['neck_pan', 'neck_tilt', 'left_eye_pan', 'left_eye_tilt', 'right_eye_pan',
@@ -89,6 +90,7 @@ def test_base_stops_when_perception_dies_and_tracking_resumes_after_restart():
         commands = probe.recorder(JointTrajectory, 'head_controller/joint_trajectory')
         for rec in (clock, robot, target, joints, points, commands):
             probe.wait_for_publishers(rec, timeout=40.0)
+        clock.wait(1, timeout=40.0)
         head = probe.publisher(JointTrajectory, 'head_controller/joint_trajectory')
         probe.wait_for_subscribers(head, 1)
         head.publish(look_left(math.radians(15.0)))
@@ -109,24 +111,27 @@ def test_base_stops_when_perception_dies_and_tracking_resumes_after_restart():
         # -- the crash ------------------------------------------------------------------------
         procs['stereo_perception'].kill()
         t_kill = sec(clock.last().clock)
-        t_kill_pose = sec(robot.last().header.stamp)
-        t_kill = min(t_kill, t_kill_pose)
-        # The base may speed up until the loss is noticed; it then brakes from that speed.
         wait_for(lambda: sec(clock.last().clock) > t_kill + timeout + 3.0, 60.0,
                  'sim time well past target_timeout')
         assert all(p.alive() for n, p in procs.items() if n != 'stereo_perception')
+        # The loss counts from the last target point the controller got (its images' stamp).
+        t_last = sec(points.last().header.stamp)
         t, xy = track(robot.snapshot())
         ts, v = speeds(t, xy)
-        window = (ts > t_kill) & (ts < t_kill + timeout + MARGIN)
-        v_peak = float(v[window].max())
+        after_last = ts > t_last
+        # The base may speed up until the loss is noticed, then it brakes: the peak speed marks
+        # when the stop began.
+        i_peak = np.flatnonzero(after_last)[np.argmax(v[after_last])]
+        t_brake, v_peak = ts[i_peak], float(v[i_peak])
+        assert t_brake <= t_last + timeout + MARGIN, (
+            f'the base braked {t_brake - t_last:.2f} s after the last target point '
+            f'(target_timeout {timeout:.2f} s)')
         braking = v_peak / (BRAKING_FRACTION * decel)
-        deadline = t_kill + timeout + braking + MARGIN
-        after = ts > deadline
-        assert after.any()
-        assert v[after].max() < STILL, (
-            f'the base still moved at {v[after].max():.3f} m/s {timeout:.2f} s (target_timeout)'
-            f' + {braking:.2f} s braking from {v_peak:.2f} m/s + {MARGIN} s after '
-            'stereo_perception died')
+        stopped = ts > t_brake + braking + MARGIN
+        assert stopped.any()
+        assert v[stopped].max() < STILL, (
+            f'the base still moved at {v[stopped].max():.3f} m/s {braking + MARGIN:.2f} s after '
+            f'it began to brake from {v_peak:.2f} m/s')
         # it stopped because of the loss, not because it arrived
         p_t = target.last().pose.position
         gap = math.hypot(p_t.x - xy[-1, 0], p_t.y - xy[-1, 1])

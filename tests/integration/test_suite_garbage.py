@@ -123,6 +123,7 @@ def suite():
     try:
         for rec in (s.clock, s.joints, s.robot, s.target, s.points, s.commands):
             s.probe.wait_for_publishers(rec, timeout=40.0)
+        s.clock.wait(1, timeout=40.0)
         s.points.wait(5, timeout=40.0)
         s.wait_still()
         yield s

@@ -99,8 +99,14 @@ def test_restart_brings_the_node_back_and_ctrl_c_stops_cleanly(probe):
         os.kill(first, signal.SIGKILL)
         wait_for(lambda: launcher.pid('base_driver') not in (None, first), 20.0,
                  'base_driver restarted')
-        wait_for(lambda: nodes_up(p, NODES) and 'restarted base_driver' in launcher.text(),
-                 30.0, 'base_driver back in the graph')
+        # up again: it logged after its restart (the graph may still list the dead one)
+        def logged_again():
+            lines = list(launcher.lines)
+            marks = [i for i, line in enumerate(lines) if 'restarted base_driver' in line]
+            return marks and any(re.match(r'\[base_driver\] +\[INFO\]', line)
+                                 for line in lines[marks[-1]:])
+        wait_for(logged_again, 30.0, 'base_driver started again')
+        wait_for(lambda: nodes_up(p, NODES), 30.0, 'base_driver back in the graph')
         assert launcher.proc.poll() is None
         launcher.proc.send_signal(signal.SIGINT)   # Ctrl-C
         code = launcher.wait()
