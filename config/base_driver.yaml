@@ -23,5 +23,8 @@ base_driver:
     goal_lateral_tolerance: 0.01  # m; largest |y|, |z| of a goal position
     goal_tilt_tolerance: 0.01     # rad; largest tilt of a goal orientation off z
     quaternion_norm_tolerance: 0.001
+    goal_rate_window: 0.3         # s of resent turn goals fitted to follow a moving heading
+    goal_rate_tolerance: 0.005    # rad RMS scatter allowed about that line
+    goal_stream_timeout: 0.3      # s without a goal: tracking ends, the base brakes
     odom_wheel_variance: 0.0001   # m^2 per metre a wheel rolls (1 cm over 1 m)
     odom_wheel_velocity_stddev: 0.05  # rad/s

@@ -32,10 +32,13 @@ CMD_VEL_TIMEOUT = PARAMS.get('cmd_vel_timeout', 0.5)
 STOP_DECELERATION = PARAMS.get('stop_deceleration',
                                BASE.wheel_max_acceleration * 0.5 * BASE.wheel_diameter)
 MAX_GOAL_DISTANCE = PARAMS.get('max_goal_distance', 5.0)
-# "Still": the base moved less than this between two poses (well under the 1 cm / 1 deg
-# resolution the goal checks ask for).
-STILL_M = 2e-4
-STILL_RAD = math.radians(0.02)
+STREAM_TIMEOUT = PARAMS.get('goal_stream_timeout', 0.3)
+YAW_ACCELERATION = PARAMS.get('yaw_acceleration', 2.5)
+# "Still": the base moved less than this in 0.3 s (a tenth of the 1 cm / 1 deg the goal
+# checks ask for; what the driver commands is checked exactly, on the set-points). The
+# simulated chassis can creep by up to ~1 mm/s on held wheels at some headings.
+STILL_M = 1e-3
+STILL_RAD = math.radians(0.05)
 
 
 def relative(a, b):
@@ -64,6 +67,7 @@ class Rig:
             p.wait_for_subscribers(pub, timeout=30.0)
         self.odom.wait(10, timeout=30.0)
         self.commands.wait(10, timeout=30.0)
+        self.truth.wait(10, timeout=30.0)
 
     def close(self):
         self.probe.close()
@@ -78,15 +82,26 @@ class Rig:
         end = self.now() + duration
         wait_for(lambda: self.now() >= end, 10.0 * duration + 10.0, f'{duration} s sim time')
 
+    def seen(self, latency):
+        """The ground-truth pose ``latency`` s (sim) before the newest one."""
+        msgs = self.truth.snapshot()[-100:]
+        t_seen = stamp_to_sec(msgs[-1].header.stamp) - latency
+        past = [m for m in msgs if stamp_to_sec(m.header.stamp) <= t_seen]
+        return past[-1] if past else msgs[0]
+
     def wait_still(self, window=0.3, timeout=20.0):
-        """Wait until the base has not moved for ``window`` s of sim time; its pose then."""
+        """Wait until the wheel set-points have held and the base has not moved for
+        ``window`` s of sim time; its pose then."""
         def still():
             msgs = self.truth.snapshot()[-200:]
             t_end = stamp_to_sec(msgs[-1].header.stamp)
             old = [m for m in msgs if stamp_to_sec(m.header.stamp) <= t_end - window]
-            if not old:
+            if not old or moved(old[-1].pose, msgs[-1].pose) != (0, 0):
                 return False
-            return moved(old[-1].pose, msgs[-1].pose) == (0, 0)
+            commands = [m for m in self.commands.snapshot()[-50:]
+                        if stamp_to_sec(m.header.stamp) >= t_end - window]
+            return len(commands) >= 3 and all(
+                m.points[0].positions == commands[-1].points[0].positions for m in commands)
         wait_for(still, timeout, 'the base to come to rest')
         return self.truth.last()
 
@@ -248,9 +263,7 @@ def test_goal_resent_every_cycle_is_not_counted_twice(rig):
     spot_heading = yaw_of(start.pose) + heading
     deadline = rig.now() + 4.0
     while rig.now() < deadline:
-        t_seen = rig.now() - 0.05
-        past = [m for m in rig.truth.snapshot()[-60:] if stamp_to_sec(m.header.stamp) <= t_seen]
-        seen = past[-1]
+        seen = rig.seen(0.05)
         base2world = pose_to_matrix(seen.pose)
         yaw = math.remainder(spot_heading - yaw_of(seen.pose), 2 * math.pi)
         local = np.linalg.inv(base2world) @ spot
@@ -262,6 +275,46 @@ def test_goal_resent_every_cycle_is_not_counted_twice(rig):
     p = end.pose.position
     assert math.hypot(p.x - spot[0], p.y - spot[1]) < 0.01
     assert math.degrees(abs(math.remainder(yaw_of(end.pose) - spot_heading, 2 * math.pi))) < 1.0
+
+
+def test_goal_stream_of_a_moving_heading_turns_the_robot_steadily(rig):
+    # In-situ tracking: the heading to hold moves at 10 deg/s; the controller resends the turn
+    # toward it at 30 Hz, relative to the pose it saw 50 ms before.
+    rate = math.radians(10.0)
+    start = rig.wait_still()
+    t0 = stamp_to_sec(start.header.stamp)
+    heading0 = yaw_of(start.pose) + math.radians(5.0)
+    sent = []
+    while rig.now() < t0 + 3.0:
+        seen = rig.seen(0.05)
+        stamp = stamp_to_sec(seen.header.stamp)
+        rig.goal(math.remainder(heading0 + rate * (stamp - t0) - yaw_of(seen.pose),
+                                2 * math.pi), 0.0, stamp=seen.header.stamp)
+        sent.append(rig.now())
+        time.sleep(1.0 / 30.0)
+    t_end = rig.now()
+    end = rig.wait_still()
+    poses = [m for m in rig.truth.snapshot()[-2000:]
+             if t0 + 1.5 <= stamp_to_sec(m.header.stamp) <= t_end - 0.1]
+    t = np.array([stamp_to_sec(m.header.stamp) for m in poses])
+    yaw = np.unwrap([yaw_of(m.pose) for m in poses])
+    # Yaw rate over 0.1 s windows: steady at the heading's rate, never stopping or reversing.
+    k = 12
+    w = (yaw[k:] - yaw[:-k]) / (t[k:] - t[:-k])
+    print(f'yaw rate {math.degrees(w.mean()):.2f} deg/s, from {math.degrees(w.min()):.2f} to '
+          f'{math.degrees(w.max()):.2f} deg/s')
+    print(f'longest gap between goals {np.diff(sent).max():.3f} s (sim)')
+    assert abs(w.mean() - rate) < math.radians(1.0)
+    assert np.all(np.abs(w - rate) < 0.5 * rate)
+    lag = heading0 + rate * (t - t0) - yaw
+    assert np.all(np.abs(lag) < math.radians(2.0))
+    # When the goals stop the robot brakes and stays, past the last goal by no more than it
+    # turns until it notices (goal_stream_timeout) and brakes.
+    overrun = math.remainder(yaw_of(end.pose) - (heading0 + rate * (t_end - t0)), 2 * math.pi)
+    bound = rate * (STREAM_TIMEOUT + 0.05) + rate ** 2 / (2 * YAW_ACCELERATION)
+    print(f'overrun after the stream {math.degrees(overrun):.2f} deg (bound '
+          f'{math.degrees(bound):.2f} deg)')
+    assert -math.radians(0.5) < overrun < bound + math.radians(0.5)
 
 
 def test_odometry_follows_the_ground_truth_over_5m_with_turns(rig):
@@ -296,8 +349,8 @@ def test_cmd_vel_then_silence_stops_the_robot(rig):
     rig.wait_still()
     msg = Twist()
     msg.linear.x = speed
-    end = time.monotonic() + 1.5
-    while time.monotonic() < end:
+    end = rig.now() + 1.5      # sim time: long enough to reach the speed
+    while rig.now() < end:
         rig.cmd_pub.publish(msg)
         last = stamp_to_sec(rig.clock.last().clock)
         time.sleep(0.05)

@@ -309,3 +309,61 @@ def test_clock_restart_starts_over():
     assert core.on_joint_state(0.03, 0.03, 0.0, 0.0) is None
     out = core.tick(0.04)
     assert out.setpoints == (0.0, 0.0) and core.mode == IDLE
+
+
+def stream_goals(rig, heading_at, duration, noise=0.0, seed=0):
+    """Resend turn-only goals at 30 Hz toward ``heading_at(t)``, computed from the true pose
+    50 ms before (the controller's latency)."""
+    rng = np.random.default_rng(seed)
+    history = []
+    state = {'next': rig.t}
+
+    def resend(r):
+        history.append((r.t, r.pose))
+        if r.t < state['next'] or len(history) < 4:
+            return
+        state['next'] += 1.0 / 30.0
+        stamp, (_, _, theta) = history[-4]
+        assert r.core.on_goal(r.t, stamp, heading_at(stamp) - theta + rng.normal(0.0, noise),
+                              0.0)[0]
+    rig.run(duration, every_tick=resend)
+
+
+def test_resent_goals_of_a_moving_heading_are_followed_without_chatter():
+    rig = Rig()
+    t0, rate = rig.t, math.radians(10.0)
+    stream_goals(rig, lambda t: math.radians(20.0) + rate * (t - t0), 4.0, noise=0.0005)
+    c = np.array(rig.commands)
+    late = c[c[:, 0] > t0 + 2.0]
+    # Turning at the target's rate, steadily: no landing and restarting on every goal (that
+    # would change the speed on nearly every tick), only a rare small correction.
+    assert np.all(np.abs(late[:, 4] - rate) < 0.5 * rate)
+    accel = np.abs(np.diff(late[:, 4])) / TICK
+    assert np.mean(accel > 0.1) < 0.15
+    assert np.mean(np.abs(late[:, 4] - rate) < 0.01) > 0.8
+    # The commanded heading is on the moving one; the wheels trail it by their lag.
+    heading_now = math.radians(20.0) + rate * (rig.t - t0)
+    assert abs(rig.core.reference[2] - heading_now) < math.radians(0.1)
+    assert abs(rig.pose[2] - heading_now) < rate * LAG + math.radians(0.2)
+    # Within limits throughout.
+    assert np.max(np.abs(np.diff(c[:, 4]))) <= LIMITS.yaw_acceleration * TICK + 1e-9
+    # The stream ends: the base brakes and stays, without turning back, past the last goal
+    # by what it turns until it notices (goal_stream_timeout) and brakes.
+    end_heading = heading_now
+    rig.settle(2.0)
+    after = np.array(rig.commands)[len(c):, 4]
+    assert np.all(after >= -1e-12) and after[-1] == 0.0
+    overrun = (rate * (SETTINGS.goal_stream_timeout + TICK) +
+               rate ** 2 / (2 * LIMITS.yaw_acceleration))
+    assert 0.0 <= rig.pose[2] - end_heading < overrun + math.radians(0.2)
+
+
+def test_noisy_goals_of_a_heading_at_rest_do_not_move_the_base():
+    rig = Rig()
+    rig.goal(math.radians(30.0), 0.0)
+    rig.settle(3.0)
+    before = rig.setpoints.copy()
+    # Scatter well inside the yaw deadband.
+    stream_goals(rig, lambda t: math.radians(30.0), 2.0,
+                 noise=0.2 * SETTINGS.goal_yaw_deadband, seed=5)
+    assert np.array_equal(rig.setpoints, before)

@@ -216,3 +216,54 @@ def test_clamp_twist_keeps_the_curvature_and_reports():
     assert clamp_twist(0.2, -0.3, LIMITS, DRIVE, BASE.wheel_max_velocity) == (0.2, -0.3, False)
     lin, ang, clamped = clamp_twist(0.0, -9.0, LIMITS, DRIVE, BASE.wheel_max_velocity)
     assert clamped and (lin, ang) == (0.0, -LIMITS.yaw_rate)
+
+
+def test_turn_settles_onto_a_moving_heading_at_its_rate():
+    rate = 0.3
+    base = Base()
+    heading0 = 0.4
+    for k in range(200):
+        t = k * DT
+        base.apply(rotate_then_drive_step(heading0 + rate * t - base.theta, 0.0, base.linear,
+                                          base.angular, LIMITS, DT, heading_rate=rate))
+    check_limits(base.log)
+    assert base.theta == pytest.approx(heading0 + rate * 200 * DT, abs=1e-9)
+    w = np.array(base.log)[-50:, 1]
+    assert np.all(w == pytest.approx(rate, abs=1e-12))     # on the line: no more corrections
+    with pytest.raises(ValueError, match='heading_rate'):
+        rotate_then_drive_step(0.1, 0.0, 0.0, 0.0, LIMITS, DT, heading_rate=LIMITS.yaw_rate)
+
+
+def estimator():
+    from base_driver.profile import RateEstimator
+    return RateEstimator(window=0.3, timeout=0.15, tolerance=0.005, min_rate=0.01,
+                         max_rate=0.75)
+
+
+def test_rate_estimator_finds_a_steady_stream():
+    est = estimator()
+    rng = np.random.default_rng(3)
+    latency = 0.1     # the samples arrive 0.1 s after their stamps
+    for k in range(20):
+        est.add(10.0 + k / 30.0, 1.0 + 0.2 * k / 30.0 + rng.normal(0.0, 0.001),
+                10.0 + k / 30.0 + latency)
+    last = 10.0 + 19 / 30.0
+    rate, value = est.line(last + latency)
+    assert rate == pytest.approx(0.2, abs=0.02)
+    assert value == pytest.approx(1.0 + 0.2 * (19 / 30.0 + latency), abs=0.003)
+    assert not est.ended(last + latency + 0.1)
+    assert est.line(last + latency + 0.2) is None and est.ended(last + latency + 0.2)
+
+
+@pytest.mark.parametrize('kind', ['step', 'at rest', 'too few', 'too fast', 'scattered'])
+def test_rate_estimator_sees_no_motion_where_there_is_none(kind):
+    est = estimator()
+    rng = np.random.default_rng(4)
+    n = 3 if kind == 'too few' else 12
+    for k in range(n):
+        t = k / 30.0
+        value = {'step': 0.5 * (k > 6), 'at rest': 1.0 + rng.normal(0.0, 0.0005),
+                 'too few': 0.2 * t, 'too fast': 1.0 * t,
+                 'scattered': 0.2 * t + rng.normal(0.0, 0.02)}[kind]
+        est.add(t, value, t)
+    assert est.line(n / 30.0) is None

@@ -93,7 +93,18 @@ class BaseDriverNode(Node):
                                       unit='rad', min_value=0.0, max_value=0.5),
             quaternion_norm_tolerance=param('quaternion_norm_tolerance', 1e-3,
                                             'Largest deviation of a goal quaternion norm from 1',
-                                            min_value=1e-9, max_value=0.5))
+                                            min_value=1e-9, max_value=0.5),
+            goal_rate_window=param('goal_rate_window', 0.3,
+                                   'Span of resent turn goals fitted to find a moving heading',
+                                   unit='s', min_value=0.05, max_value=5.0),
+            goal_rate_tolerance=param('goal_rate_tolerance', 0.005,
+                                      'RMS scatter of resent turn goals about their line for '
+                                      'them to count as a moving heading', unit='rad',
+                                      min_value=1e-6, max_value=0.2),
+            goal_stream_timeout=param('goal_stream_timeout', 0.3,
+                                      'Gap in resent turn goals after which tracking ends and '
+                                      'the base brakes', unit='s', min_value=0.01,
+                                      max_value=5.0))
         self.core = BaseDriverCore(
             DiffDrive.from_base(base), limits, base.wheel_max_velocity, settings,
             wheel_variance_per_metre=param(

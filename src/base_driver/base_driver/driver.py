@@ -20,6 +20,14 @@ Goal semantics (``base_driver/goal``, geometry_msgs/PoseStamped)
   neither replan nor make the base chatter. A larger change replaces the running goal; the
   profile continues from the current velocity (no jump, no stop in between unless the heading
   must change while driving: then the base brakes, turns and drives on).
+* Tracking: turn-only goals (``|distance|`` within ``goal_distance_deadband``) resent as a
+  stream whose resolved headings advance steadily (a line within ``goal_rate_tolerance`` over
+  ``goal_rate_window``, at least 0.01 rad/s and at most half of ``max_yaw_rate``) are a moving
+  heading: the base turns at that rate onto the line instead of landing on each goal and
+  starting again, which would make it chatter. When the stream stops for
+  ``goal_stream_timeout`` the base brakes at ``yaw_acceleration`` and stays where it stops
+  (beyond the last goal by up to rate x (timeout + latency), never turning back). A goal with
+  a distance, a jump, or a heading at rest ends tracking at once.
 * Yaw and distance both zero (within :data:`ZERO_GOAL`) means stop: brake at
   ``stop_deceleration`` along the current path and hold where the base comes to rest.
 * Rejected with a reason, changing nothing: non-finite values, ``|distance|`` above
@@ -42,7 +50,8 @@ from dataclasses import dataclass, field
 import math
 
 from .odometry import arc_step, Odometry, yaw_from_quaternion
-from .profile import clamp_twist, rotate_then_drive_step, Step, stop_step, velocity_step
+from .profile import (clamp_twist, RateEstimator, rotate_then_drive_step, Step, stop_step,
+                      velocity_step)
 
 __all__ = [
     'ZERO_GOAL',
@@ -60,6 +69,8 @@ __all__ = [
 ZERO_GOAL = 1e-6
 #: Modes of the commanded motion.
 IDLE, GOAL, VELOCITY, STOP = 'idle', 'goal', 'velocity', 'stop'
+# Slower heading changes (rad/s) are not tracked as motion: the deadband handles them.
+_MIN_TRACKED_RATE = 0.01
 # The node clock jumping back by more than this (s) means the clock restarted (a simulator
 # reset): odometry and set-points start over from the next joint_states.
 _CLOCK_RESTART = 1.0
@@ -80,6 +91,12 @@ class DriverSettings:
     goal_lateral_tolerance: float = 0.01
     goal_tilt_tolerance: float = 0.01
     quaternion_norm_tolerance: float = 1e-3
+    #: Tracking a moving heading (turn-only goals resent as a stream): the samples of the
+    #: last ``goal_rate_window`` s must lie on a line within ``goal_rate_tolerance`` (rad RMS),
+    #: and the stream counts as ended after ``goal_stream_timeout`` s without a goal.
+    goal_rate_window: float = 0.3
+    goal_rate_tolerance: float = 0.005
+    goal_stream_timeout: float = 0.3
     #: Longest gap (s) between control ticks integrated at once (a stalled process must not
     #: make the set-points leap).
     max_tick: float = 0.1
@@ -150,6 +167,10 @@ class BaseDriverCore:
         self.settings = settings
         self.odometry = Odometry(drive, wheel_variance_per_metre, wheel_velocity_stddev,
                                  history_duration=settings.goal_max_age + 0.5)
+        self.heading_tracker = RateEstimator(
+            settings.goal_rate_window, settings.goal_stream_timeout,
+            settings.goal_rate_tolerance, min_rate=_MIN_TRACKED_RATE,
+            max_rate=0.5 * limits.yaw_rate)
         self._latest_now = None
         self._restart()
 
@@ -168,6 +189,10 @@ class BaseDriverCore:
         self.last_cmd_time = None
         self.stale = False
         self._last_tick = None
+        #: (rate rad/s, heading rad, at time s) of the moving goal heading being followed,
+        #: None if not tracking.
+        self.tracking = None
+        self.heading_tracker.clear()
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -241,12 +266,17 @@ class BaseDriverCore:
         x, y, theta = at_stamp
         heading = theta + yaw
         target = (heading, x + distance * math.cos(heading), y + distance * math.sin(heading))
+        turn_only = abs(distance) <= s.goal_distance_deadband
         if self.mode == GOAL:
             current = self.target
         elif self.mode == IDLE:
             current = (self.reference[2], self.reference[0], self.reference[1])
         else:
             current = None
+        if current is None or not turn_only:
+            self.heading_tracker.clear()
+        if turn_only:
+            self.heading_tracker.add(stamp, heading, now)
         if current is not None and self._within_deadband(target, current):
             return True, 'unchanged'
         self._cancel(GOAL)
@@ -258,6 +288,9 @@ class BaseDriverCore:
                 math.hypot(a[1] - b[1], a[2] - b[2]) <= self.settings.goal_distance_deadband)
 
     def _cancel(self, mode):
+        if mode != GOAL:
+            self.heading_tracker.clear()
+            self.tracking = None
         self.mode = mode
         self.target = None
         self.velocity_target = (0.0, 0.0)
@@ -314,7 +347,7 @@ class BaseDriverCore:
         if self.mode == VELOCITY and now - self.last_cmd_time > self.settings.cmd_vel_timeout:
             events.append(('info', f'no cmd_vel for {self.settings.cmd_vel_timeout} s: stopping'))
             self._cancel(STOP)
-        step = self._step(dt)
+        step = self._step(now, dt)
         self._apply(step)
         if step.done and self.mode in (GOAL, STOP):
             self._cancel(IDLE)
@@ -323,13 +356,16 @@ class BaseDriverCore:
         return TickOutput(self.setpoints, self.drive.wheel_rates(self.linear, self.angular),
                           events)
 
-    def _step(self, dt):
+    def _step(self, now, dt):
         if self.mode == GOAL:
+            # The step takes the commanded state from the previous tick (now - dt) to now, so
+            # a moving heading enters the plan as it was at the step's start.
+            rate = self._track(now - dt)
             heading, gx, gy = self.target
             x, y, theta = self.reference
             along = (gx - x) * math.cos(heading) + (gy - y) * math.sin(heading)
             return rotate_then_drive_step(heading - theta, along, self.linear, self.angular,
-                                          self.limits, dt)
+                                          self.limits, dt, heading_rate=rate)
         if self.mode == VELOCITY:
             return velocity_step(self.linear, self.angular, *self.velocity_target, self.limits,
                                  dt)
@@ -337,6 +373,34 @@ class BaseDriverCore:
             return stop_step(self.linear, self.angular, self.drive,
                              self.limits.stop_deceleration, dt)
         return Step(0.0, 0.0, 0.0, 0.0, done=True)
+
+    def _track(self, now):
+        # A turn-only goal resent as a steady stream is a moving heading: the base follows the
+        # line through the samples (rate and heading) at its rate. The line is re-committed
+        # only when it leaves the deadband of the committed one, so noise in the resent goals
+        # does not make the base twitch. When the stream ends, the base brakes where it can
+        # and stays (it does not turn back by what it tracked ahead).
+        line = self.heading_tracker.line(now)
+        if line is None:
+            if self.tracking is not None:
+                if self.heading_tracker.ended(now):
+                    stop = self.angular * abs(self.angular) / (2.0 * self.limits.yaw_acceleration)
+                    self.target = (self.reference[2] + stop,) + self.target[1:]
+                    self.heading_tracker.clear()
+                self.tracking = None
+            return 0.0
+        rate, heading = line
+        if self.tracking is not None:
+            c_rate, c_heading, c_time = self.tracking
+            predicted = c_heading + c_rate * (now - c_time)
+            if (abs(heading - predicted) <= self.settings.goal_yaw_deadband and
+                    abs(rate - c_rate) * self.settings.goal_rate_window <=
+                    self.settings.goal_yaw_deadband):
+                self.target = (predicted,) + self.target[1:]
+                return c_rate
+        self.tracking = (rate, heading, now)
+        self.target = (heading,) + self.target[1:]
+        return rate
 
     def _apply(self, step):
         dl, dr = self.drive.wheel_increments(step.ds, step.dtheta)

@@ -15,12 +15,15 @@ motion without a velocity jump: the speed changes by at most ``acceleration * dt
 from dataclasses import dataclass
 import math
 
+import numpy as np
+
 __all__ = [
     'Step',
     'Trapezoid',
     'plan_trapezoid',
     'ramp',
     'rotate_then_drive_step',
+    'RateEstimator',
     'velocity_step',
     'stop_step',
     'clamp_twist',
@@ -161,7 +164,8 @@ def ramp(v, target, acceleration, dt):
     return target, 0.5 * (v + target) * t_reach + target * (dt - t_reach)
 
 
-def rotate_then_drive_step(yaw_error, distance_error, linear, angular, limits, dt):
+def rotate_then_drive_step(yaw_error, distance_error, linear, angular, limits, dt,
+                           heading_rate=0.0):
     """One period of the goal profile: turn in place to the goal heading, then drive straight.
 
     Parameters
@@ -175,24 +179,105 @@ def rotate_then_drive_step(yaw_error, distance_error, linear, angular, limits, d
     limits : MotionLimits
     dt : float
         Control period, s.
+    heading_rate : float
+        How fast the goal heading itself moves, rad/s (a tracked target, see
+        :class:`RateEstimator`); the turn is planned in the frame that moves with it, so the
+        base settles on the moving heading at its rate instead of landing and restarting
+        every time the goal is resent. Must be below ``limits.yaw_rate``.
 
     A translation in progress when the heading must change is braked to rest first (at
     ``linear_acceleration``, a rotation left from cmd_vel at ``yaw_acceleration``), so the base
     only ever turns in place or drives straight.
     """
-    turning = abs(yaw_error) > HEADING_TOLERANCE or abs(angular) > REST_SPEED
+    turning = (abs(yaw_error) > HEADING_TOLERANCE or abs(angular) > REST_SPEED or
+               heading_rate != 0.0)
     if turning and abs(linear) > REST_SPEED:
         lin, ds = ramp(linear, 0.0, limits.linear_acceleration, dt)
         ang, dtheta = ramp(angular, 0.0, limits.yaw_acceleration, dt)
         return Step(ds, dtheta, lin, ang)
     if turning:
-        plan = plan_trapezoid(yaw_error, angular, limits.yaw_rate, limits.yaw_acceleration)
-        dtheta, ang = plan.sample(dt)
-        return Step(0.0, dtheta, 0.0, ang)
+        # Relative to the moving heading: x = turned - heading_rate * t, speed angular - rate.
+        room = limits.yaw_rate - abs(heading_rate)
+        if room <= 0.0:
+            raise ValueError(f'heading_rate {heading_rate!r} rad/s not below the yaw rate '
+                             f'limit {limits.yaw_rate!r} rad/s')
+        plan = plan_trapezoid(yaw_error, angular - heading_rate, room, limits.yaw_acceleration)
+        dx, du = plan.sample(dt)
+        return Step(0.0, dx + heading_rate * dt, 0.0, du + heading_rate)
     plan = plan_trapezoid(distance_error, linear, limits.linear_velocity,
                           limits.linear_acceleration)
     ds, lin = plan.sample(dt)
     return Step(ds, 0.0, lin, 0.0, done=plan.duration <= dt)
+
+
+class RateEstimator:
+    """How fast a resent goal value moves: a least-squares line through its recent samples.
+
+    A controller tracking a moving target resends goals whose resolved heading advances
+    steadily; the line gives that rate and a denoised value. It reports nothing (None) unless
+    the samples make a clean line: at least ``min_samples`` stamped within ``window`` s,
+    spanning half of it, residuals (RMS) within ``tolerance``, a rate of at least ``min_rate``
+    and at most ``max_rate``, and the newest sample received at most ``timeout`` s ago (receive
+    time, not stamp: the stamps lag by the sender's latency). A single goal, a jump, or a target
+    at rest thus never looks like motion.
+
+    Parameters
+    ----------
+    window, timeout : float
+        s.
+    tolerance : float
+        RMS residual allowed, in the value's unit (rad).
+    min_rate, max_rate : float
+        Unit per second.
+    min_samples : int
+    """
+
+    def __init__(self, window, timeout, tolerance, min_rate, max_rate, min_samples=5):
+        for name, value in (('window', window), ('timeout', timeout),
+                            ('tolerance', tolerance), ('max_rate', max_rate)):
+            _check_limit(name, value)
+        if not (min_rate >= 0.0 and min_samples >= 3):
+            raise ValueError('min_rate must be >= 0 and min_samples >= 3')
+        self.window = float(window)
+        self.timeout = float(timeout)
+        self.tolerance = float(tolerance)
+        self.min_rate = float(min_rate)
+        self.max_rate = float(max_rate)
+        self.min_samples = int(min_samples)
+        self.clear()
+
+    def clear(self):
+        """Forget all samples."""
+        self._samples = []
+        self._received = None
+
+    def add(self, stamp, value, received):
+        """A sample ``value`` valid at ``stamp`` (s) that arrived at ``received`` (s)."""
+        self._samples.append((float(stamp), float(value)))
+        self._samples.sort()
+        newest = self._samples[-1][0]
+        self._samples = [(t, v) for t, v in self._samples if t >= newest - self.window]
+        self._received = float(received)
+
+    def ended(self, now):
+        """True when no sample arrived in the last ``timeout`` s."""
+        return self._received is None or now - self._received > self.timeout
+
+    def line(self, now):
+        """``(rate, value at now)`` of the samples' line, or None when they make none."""
+        if len(self._samples) < self.min_samples or self.ended(now):
+            return None
+        t = np.array([ti for ti, _ in self._samples])
+        v = np.array([vi for _, vi in self._samples])
+        newest = t[-1]
+        if newest - t[0] < 0.5 * self.window:
+            return None
+        (rate, offset), *_ = np.linalg.lstsq(np.stack([t - newest, np.ones_like(t)], axis=1),
+                                             v, rcond=None)
+        residual = math.sqrt(float(np.mean((v - (rate * (t - newest) + offset)) ** 2)))
+        if residual > self.tolerance or not self.min_rate <= abs(rate) <= self.max_rate:
+            return None
+        return float(rate), float(offset + rate * (now - newest))
 
 
 def velocity_step(linear, angular, target_linear, target_angular, limits, dt):
