@@ -1,0 +1,203 @@
+"""The strategy-independent gaze cycle (gaze_controller.controller), without ROS: bad input,
+target loss, one camera only, modes, strategy switches, latency and base goals."""
+
+import math
+
+from gaze_controller.controller import (BaseOdometry, CycleOutput, GazeController,
+                                        TargetPredictor)
+from gaze_controller.geometry import HeadGeometry
+from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
+from head_kinematics.robot_model import HeadModel
+import numpy as np
+import pytest
+
+MODEL = HeadModel()
+GEOM = HeadGeometry(MODEL)
+BASE = MODEL.description.base
+R, D = BASE.wheel_radius, BASE.wheel_separation
+
+
+def joints(q=None, wheels=(0.0, 0.0), rates=(0.0, 0.0)):
+    q = np.zeros(6) if q is None else q
+    out = {n: (float(v), 0.0) for n, v in zip(HEAD_JOINTS, q)}
+    out['left_wheel'] = (wheels[0], rates[0])
+    out['right_wheel'] = (wheels[1], rates[1])
+    return out
+
+
+def controller(**params):
+    c = GazeController(MODEL, {'mode': 'track', 'strategy': 'hierarchy',
+                               'eye_policy': 'symmetric', 'actuation_lead': 0.0, **params})
+    for k in range(13):
+        c.on_joint_state(1.0 + k / 120.0, joints())
+    return c
+
+
+def feed(c, point, t, q=None):
+    """Joint state at t, then the point stamped t; returns the cycle output."""
+    c.on_joint_state(t, joints(q))
+    return c.on_target(t, point, t + 0.02)
+
+
+POINT = np.array([1.5, 0.2, 1.25])
+
+
+def test_a_point_gives_one_named_cycle_within_the_ranges():
+    c = controller()
+    out = feed(c, POINT, 1.2)
+    assert isinstance(out, CycleOutput)
+    assert out.head.shape == (6,) and MODEL.within_limits(out.head)
+    assert list(out.desired) == list(HEAD_JOINTS) + ['base_yaw', 'base_forward']
+    assert out.goal == (1.2, 0.0, 0.0)  # track, eyes only: the base holds
+    assert out.status['mode'] == 'track' and out.status['level'] == 'eyes'
+    for key in ('target_age', 'error_u_px', 'error_v_px', 'error_rad'):
+        assert math.isfinite(out.status[key])
+
+
+@pytest.mark.parametrize('point, stamp, reason', [
+    ((np.nan, 0.0, 1.0), 1.2, 'non-finite'),
+    ((1.0, 0.0), 1.2, 'malformed'),
+    ((1.5, 0.0, math.inf), 1.2, 'non-finite'),
+    ((1.5, 0.0, 1.25), 0.0, 'zero stamp'),
+    ((1.5, 0.0, 1.25), 5.0, 'future'),
+    ((1.5, 0.0, 1.25), 0.1, 'old'),
+])
+def test_bad_points_are_dropped_with_a_reason(point, stamp, reason):
+    c = controller()
+    result = c.on_target(stamp, point, 1.2)
+    assert result[0] is None and reason in result[1]
+
+
+def test_no_joint_states_no_command():
+    c = GazeController(MODEL, {'mode': 'track'})
+    result = c.on_target(1.0, POINT, 1.0)
+    assert result[0] is None and 'joint_states' in result[1]
+
+
+def test_repeated_stamp_is_dropped():
+    c = controller()
+    feed(c, POINT, 1.2)
+    result = c.on_target(1.2, POINT, 1.25)
+    assert result[0] is None and 'not newer' in result[1]
+
+
+def test_idle_mode_commands_nothing():
+    c = controller(mode='idle')
+    out = feed(c, POINT, 1.2)
+    assert out.head is None and out.goal is None and out.status['mode'] == 'idle'
+
+
+def test_target_loss_stops_the_base_and_holds_the_head():
+    c = controller(target_timeout=0.5)
+    q = np.array([0.1, 0.05, 0.2, 0.0, 0.2, 0.0])
+    feed(c, POINT, 1.2, q)
+    assert c.check_timeout(1.5) is None
+    out = c.check_timeout(1.8)
+    assert out is not None and out.goal[1:] == (0.0, 0.0)
+    assert np.array_equal(out.head, q)  # holds the measured pose
+    assert c.check_timeout(2.0) is None  # once
+    assert c.base_status(2.0)['target_lost'] == 1.0
+    out = feed(c, POINT, 2.1, q)
+    assert isinstance(out, CycleOutput) and out.status['target_lost'] == 0.0
+
+
+def test_one_camera_only_turns_both_eyes_together_toward_its_pixel():
+    c = controller(single_camera_delay=0.1)
+    q = np.zeros(6)
+    feed(c, POINT, 1.2, q)
+    # Both cameras recently saw it: a lone pixel changes nothing.
+    assert c.on_pixel('left', 1.21, 300.0, 150.0, 1.22) is None
+    c.on_joint_state(1.4, joints(q))
+    out = c.on_pixel('left', 1.4, 300.0, 100.0, 1.41)
+    assert isinstance(out, CycleOutput)
+    d = out.head - q
+    assert d[2] == pytest.approx(d[4]) and d[3] == pytest.approx(d[5])  # conjugate
+    assert d[2] < 0.0 and d[3] < 0.0  # u right of centre: pan right; v above: tilt up
+    assert d[0] == 0.0 and d[1] == 0.0  # the neck stays
+
+
+@pytest.mark.parametrize('side, u, v, reason', [
+    ('middle', 10.0, 10.0, 'unknown camera'),
+    ('left', math.nan, 10.0, 'non-finite'),
+    ('left', 900.0, 10.0, 'outside'),
+])
+def test_bad_pixels_are_dropped(side, u, v, reason):
+    c = controller()
+    result = c.on_pixel(side, 1.1, u, v, 1.1)
+    assert result[0] is None and reason in result[1]
+
+
+def test_strategy_switch_restarts_from_the_measured_pose():
+    c = controller()
+    q = np.array([0.2, 0.0, 0.1, 0.0, 0.1, 0.0])
+    feed(c, POINT, 1.2, q)
+    c.set_params({'eye_policy': 'verge'})
+    out = feed(c, POINT, 1.25, q)
+    # The neck continues from where it is measured (no jump back to an older command).
+    assert out.head[0] == pytest.approx(q[0]) and out.head[1] == pytest.approx(q[1])
+    with pytest.raises(ValueError, match='strategy'):
+        c.set_params({'strategy': 'no_such_thing'})
+
+
+def test_mode_idle_holds_and_stops():
+    c = controller()
+    q = np.array([0.1, 0.0, 0.1, 0.0, 0.1, 0.0])
+    feed(c, POINT, 1.2, q)
+    out = c.set_mode('idle', 1.25)
+    assert out.goal[1:] == (0.0, 0.0) and np.array_equal(out.head, q)
+    with pytest.raises(ValueError):
+        c.set_mode('dance', 1.3)
+
+
+def test_base_goal_is_relative_to_the_stamp_of_a_turning_base():
+    """Images 0.1 s old on a turning base: every resent goal names the same target heading."""
+    c = controller(mode='approach', actuation_lead=0.05)
+    q = np.zeros(6)
+    rate = 0.5  # rad/s, to the left
+    wl = -rate * D / (2 * R)
+    headings = []
+    for k in range(30):
+        t = 1.2 + k / 30.0
+        c.on_joint_state(t, joints(q, (wl * (t - 1.2), -wl * (t - 1.2)), (wl, -wl)))
+        t_img = t - 0.1
+        yaw_img = rate * max(t_img - 1.2, 0.0)
+        # A still target 15 deg left of the start heading, seen from the base at the image.
+        az = math.radians(15.0) - yaw_img
+        out = c.on_target(t_img, np.array([2.0 * math.cos(az), 2.0 * math.sin(az), 1.25]), t)
+        if k > 4 and isinstance(out, CycleOutput):
+            assert out.goal[0] == t_img
+            headings.append(yaw_img + out.goal[1])
+    assert len(headings) > 10
+    assert np.ptp(headings) < 1e-6 and headings[0] == pytest.approx(math.radians(15.0))
+
+
+def test_odometry_and_predictor():
+    odo = BaseOdometry(R, D)
+    for k in range(61):
+        t = k / 60.0
+        odo.update(t, -k * 0.01, k * 0.01)  # turning left in place
+    x, y, yaw = odo.pose
+    assert yaw == pytest.approx(60 * 0.01 * 2 * R / D) and abs(x) < 1e-12
+    assert odo.pose_at(0.5)[2] == pytest.approx(yaw / 2, rel=1e-6)
+    odo.update(1.1, 50.0, 50.0)  # a wheel jump (a reset) restarts the frame
+    assert odo.pose == (0.0, 0.0, 0.0)
+    pred = TargetPredictor(window=0.3, deadband=0.03, max_speed=2.0, jump=0.15)
+    for k in range(10):
+        pred.update(k / 30.0, np.array([1.0 + 0.3 * k / 30.0, 0.0, 1.0]))
+    assert pred.velocity[0] == pytest.approx(0.3)
+    pred.update(10 / 30.0, np.array([3.0, 0.0, 1.0]))  # a jump restarts the estimate
+    assert np.all(pred.velocity == 0.0)
+
+
+def test_commands_never_leave_the_joint_ranges():
+    rng = np.random.default_rng(9)
+    c = controller()
+    q = np.zeros(6)
+    for k in range(200):
+        t = 1.2 + k / 30.0
+        point = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-1, 3)])
+        out = feed(c, point, t, q)
+        if isinstance(out, CycleOutput):
+            assert MODEL.within_limits(out.head)
+            q = out.head
+    assert set(ALL_JOINTS) >= set(HEAD_JOINTS)
