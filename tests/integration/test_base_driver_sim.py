@@ -373,3 +373,18 @@ def test_cmd_vel_then_silence_stops_the_robot(rig):
     assert stopped_at <= bound
     # And it stays there.
     assert np.all(v[t > last + bound] < 0.002)
+
+
+def test_after_a_sim_reset_the_robot_stays_at_the_origin_and_takes_goals(rig):
+    from std_srvs.srv import Trigger
+    rig.wait_still()
+    response = rig.probe.call(rig.probe.client(Trigger, 'sim_bridge/reset'), Trigger.Request())
+    assert response.success
+    rig.wait_sim(0.5)
+    # Not driven back to the wheel angles of before the reset.
+    home = rig.wait_still()
+    assert math.hypot(home.pose.position.x, home.pose.position.y) < 0.01
+    assert abs(math.degrees(yaw_of(home.pose))) < 1.0
+    wait_for(lambda: 'wheel angles jumped' in rig.driver.output(), 5.0, 'the reset warning')
+    before, after = rig.run_goal(math.radians(-90.0), 0.0)
+    assert math.degrees(yaw_of(after.pose) - yaw_of(before.pose)) == pytest.approx(-90.0, abs=1.0)

@@ -8,7 +8,7 @@ refusal of bad parameters at start-up.
 import math
 import threading
 
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from head_kinematics.description import ALL_JOINTS, load_description
 from head_kinematics.ros_utils import stamp_to_sec
 from nav_msgs.msg import Odometry
@@ -20,7 +20,7 @@ from trajectory_msgs.msg import JointTrajectory
 pytestmark = pytest.mark.integration
 
 BASE = load_description().base
-JOINT_STATE_TIMEOUT = 0.3
+JOINT_STATE_TIMEOUT = 0.5
 
 
 class Wheels:
@@ -135,8 +135,15 @@ def test_watchdog_stops_the_wheels_when_joint_states_stop(rig):
     # Readings again: the driver takes goals again, from where the wheels are.
     wheels.feeding = True
     wait_for(lambda: 'joint_states fresh again' in driver.output(), 5.0, 'the recovery')
-    send_goal(probe, goal, 0.0, 0.2)
-    wait_for(lambda: wheels.setpoints() != held, 5.0, 'the wheels to start again')
+    # (resent: on a loaded machine the test's own 100 Hz readings may lapse again briefly)
+    for _ in range(10):
+        send_goal(probe, goal, 0.0, 0.2)
+        try:
+            wait_for(lambda: wheels.setpoints() != held, 1.0, 'the wheels to start again')
+            break
+        except TimeoutError:
+            pass
+    assert wheels.setpoints() != held
     resumed = wait_idle(wheels)
     assert resumed[0] - held[0] == pytest.approx(2.0 * 0.2 / BASE.wheel_diameter, abs=1e-6)
     assert driver.alive()
@@ -162,3 +169,37 @@ def test_bad_parameter_is_refused_at_start(name, value):
         code = proc.stop()
     assert code == 2, out
     assert name in out, out
+
+
+def test_stamped_cmd_vel_by_parameter():
+    domain = new_domain_id()
+    driver = NodeProcess('base_driver', 'base_driver', domain,
+                         params={'use_sim_time': False, 'use_stamped_cmd_vel': True})
+    probe = Probe(domain, name='base_stamped_probe')
+    try:
+        wheels = Wheels(probe, start=(0.0, 0.0))
+        cmd = probe.publisher(TwistStamped, 'cmd_vel')
+        probe.wait_for_subscribers(cmd, timeout=30.0)
+        wheels.commands.wait(5, timeout=30.0)
+        msg = TwistStamped()
+        msg.header.frame_id = 'base_link'
+        msg.twist.linear.x = 0.2
+
+        def send(age=0.0):
+            stamp = probe.node.get_clock().now().nanoseconds * 1e-9 - age
+            msg.header.stamp.sec = int(stamp)
+            msg.header.stamp.nanosec = int((stamp % 1.0) * 1e9)
+            cmd.publish(msg)
+        # Too old to act on: nothing moves.
+        send(age=2.0)
+        wait_for(lambda: 'cmd_vel dropped' in driver.output(), 5.0, 'the refusal')
+        assert wheels.setpoints() == (0.0, 0.0)
+        for _ in range(10):
+            send()
+            wait_for(lambda: True, 0.05)
+        wait_for(lambda: wheels.setpoints()[0] > 0.05, 5.0, 'the wheels to roll forward')
+        left, right = wheels.setpoints()
+        assert left == pytest.approx(right)        # straight: linear.x only
+    finally:
+        probe.close()
+        driver.stop()

@@ -367,3 +367,22 @@ def test_noisy_goals_of_a_heading_at_rest_do_not_move_the_base():
     stream_goals(rig, lambda t: math.radians(30.0), 2.0,
                  noise=0.2 * SETTINGS.goal_yaw_deadband, seed=5)
     assert np.array_equal(rig.setpoints, before)
+
+
+def test_wheel_angle_jump_is_an_encoder_reset_not_motion():
+    rig = Rig()
+    rig.goal(0.0, 2.0)
+    rig.run(1.0)
+    pose = rig.core.odometry.pose
+    # The wheels now read zero (a simulator reset puts the robot back with its wheels at 0).
+    rig.wheels = np.zeros(2)
+    rig.setpoints = np.zeros(2)
+    rig.t = round(rig.t + READING, 9)
+    assert rig.core.on_joint_state(rig.t, rig.t, 0.0, 0.0) is None
+    assert rig.core.odometry.pose == pose                 # odometry did not leap
+    out = rig.core.tick(rig.t)
+    assert any(level == 'warn' and 'jumped' in text for level, text in out.events)
+    assert out.setpoints == (0.0, 0.0) and rig.core.mode == IDLE
+    rig.run(1.0)
+    assert np.array_equal(rig.setpoints, [0.0, 0.0])      # held there, not driven back
+    assert rig.core.odometry.pose == pytest.approx(pose)

@@ -71,6 +71,9 @@ ZERO_GOAL = 1e-6
 IDLE, GOAL, VELOCITY, STOP = 'idle', 'goal', 'velocity', 'stop'
 # Slower heading changes (rad/s) are not tracked as motion: the deadband handles them.
 _MIN_TRACKED_RATE = 0.01
+# A wheel reading this far (rad) beyond what the wheels can turn since the last one is a
+# reset of the encoders, not motion.
+_WHEEL_JUMP = 0.2
 # The node clock jumping back by more than this (s) means the clock restarted (a simulator
 # reset): odometry and set-points start over from the next joint_states.
 _CLOCK_RESTART = 1.0
@@ -193,6 +196,8 @@ class BaseDriverCore:
         #: None if not tracking.
         self.tracking = None
         self.heading_tracker.clear()
+        #: ``(level, text)`` worth logging, collected between ticks and returned by the next.
+        self.events = []
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -219,6 +224,20 @@ class BaseDriverCore:
             return f'stamp {now - stamp:.3f} s old (joint_state_timeout {s.joint_state_timeout} s)'
         if not all(math.isfinite(v) for v in (left, right)):
             return 'non-finite wheel position'
+        if self.odometry.initialized and stamp > self.odometry.stamp:
+            jump = max(abs(left - self.odometry.wheels[0]), abs(right - self.odometry.wheels[1]))
+            possible = 2.0 * self.wheel_max_velocity * (stamp - self.odometry.stamp)
+            if jump > possible + _WHEEL_JUMP:
+                # No wheel turns that fast: the encoders were reset (or the robot put
+                # elsewhere, as a simulator reset does). Odometry keeps its pose; the wheels are
+                # held where they now are instead of being driven back to the old angles.
+                self.odometry.rebase(stamp, left, right)
+                self.setpoints = self.odometry.wheels
+                self.linear = self.angular = 0.0
+                self._cancel(IDLE)
+                self.events.append(('warn', f'wheel angles jumped by {jump:.3f} rad: holding '
+                                            'the wheels where they are now'))
+                return None
         try:
             self.odometry.update(stamp, left, right, rate_left, rate_right)
         except ValueError as exc:
@@ -331,7 +350,7 @@ class BaseDriverCore:
         """Advance the commanded motion to ``now`` (s); None until the first joint_states."""
         if self._clock(now) or self.setpoints is None:
             return None
-        events = []
+        events, self.events = self.events, []
         dt = 0.0 if self._last_tick is None else now - self._last_tick
         dt = min(max(dt, 0.0), self.settings.max_tick)
         self._last_tick = now

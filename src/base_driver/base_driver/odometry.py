@@ -150,6 +150,14 @@ class Odometry:
         self._twist_from(rate_left, rate_right, dt, ds, dtheta)
         self._remember()
 
+    def rebase(self, stamp, left, right):
+        """Take wheel angles (rad) at ``stamp`` (s) as the new reference without moving the
+        pose: the encoders were reset. The twist becomes zero."""
+        self.wheels = (float(left), float(right))
+        self.stamp = float(stamp)
+        self.linear = self.angular = 0.0
+        self._remember()
+
     def _twist_from(self, rate_left, rate_right, dt, ds, dtheta):
         if math.isfinite(rate_left) and math.isfinite(rate_right):
             self.linear, self.angular = self.drive.twist(rate_left, rate_right)
