@@ -206,7 +206,14 @@ def main(argv=None):
     p.add_argument('--update-readme', action='store_true',
                    help="copy the tables into README.md's Benchmarks section")
     p.add_argument('--out', default=str(BENCH), help='where results.json / .md go')
+    p.add_argument('--from-json', default=None, metavar='PATH',
+                   help='run nothing: rewrite results.md (and the README with '
+                        '--update-readme) from an existing results.json')
     args = p.parse_args(argv)
+    if args.from_json:
+        results = json.loads(Path(args.from_json).read_text())
+        write_tables(results, Path(args.out), args.update_readme)
+        return 0
 
     from tools.demo import machine_description, _git_commit
     files = discover(args.names)
@@ -232,16 +239,22 @@ def main(argv=None):
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / 'results.json').write_text(json.dumps(results, indent=2, default=_jsonable) + '\n')
+    write_tables(results, out, args.update_readme)
+    return 1 if failed else 0
+
+
+def write_tables(results, out, readme=False):
+    """Write ``results.md`` into ``out``; with ``readme`` also the README's section."""
+    out.mkdir(parents=True, exist_ok=True)
     (out / 'results.md').write_text('# Benchmark results\n\n' + markdown(results) + '\n')
-    print(f'[run_all] wrote {out / "results.json"} and {out / "results.md"}')
-    if args.update_readme:
+    print(f'[run_all] wrote {out / "results.md"} (and results.json)')
+    if readme:
         summary = (provenance(results) + '\n\n' + headline(results) + '\n\nEvery figure: '
                    '[bench/results.md](bench/results.md) (tables), `bench/results.json`.')
         if update_readme(summary):
             print('[run_all] updated the Benchmarks section of README.md')
         else:
             print('[run_all] README.md has no bench:begin / bench:end markers', file=sys.stderr)
-    return 1 if failed else 0
 
 
 if __name__ == '__main__':
