@@ -386,3 +386,18 @@ def test_wheel_angle_jump_is_an_encoder_reset_not_motion():
     rig.run(1.0)
     assert np.array_equal(rig.setpoints, [0.0, 0.0])      # held there, not driven back
     assert rig.core.odometry.pose == pytest.approx(pose)
+
+
+def test_goal_with_a_distance_ends_tracking_and_is_done_as_asked():
+    rig = Rig()
+    t0, rate = rig.t, math.radians(10.0)
+    stream_goals(rig, lambda t: rate * (t - t0), 1.5)
+    assert rig.core.tracking is not None
+    x, y, theta = rig.core.odometry.pose
+    assert rig.goal(0.3, 0.5) == (True, 'new')
+    assert rig.core.tracking is None
+    rig.settle(4.0)
+    heading = theta + 0.3
+    assert rig.pose[2] == pytest.approx(heading, abs=1e-3)
+    expected = (x + 0.5 * math.cos(heading), y + 0.5 * math.sin(heading))
+    assert rig.pose[:2] == pytest.approx(expected, abs=2e-3)

@@ -294,6 +294,7 @@ class BaseDriverCore:
             current = None
         if current is None or not turn_only:
             self.heading_tracker.clear()
+            self.tracking = None
         if turn_only:
             self.heading_tracker.add(stamp, heading, now)
         if current is not None and self._within_deadband(target, current):
