@@ -16,6 +16,7 @@ Thin wrapper around :class:`gaze_controller.controller.GazeController` (topics o
 """
 
 import math
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -51,6 +52,7 @@ class GazeControllerNode(Node):
         strategies = load_strategies()
         self._specs = {}
         self._rules = {}
+        self._warned = {}
         params = {
             'mode': self._declare('mode', 'track', 'track: in-situ tracking (the base only '
                                   'rotates); approach: face the target, drive, stop '
@@ -167,7 +169,13 @@ class GazeControllerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _warn(self, text):
-        self.get_logger().warning(text, throttle_duration_sec=_THROTTLE)
+        """A warning throttled per kind (the text before its first colon), not per call site:
+        one noisy input must not hide another."""
+        kind = text.split(':', 1)[0]
+        now = time.monotonic()
+        if now - self._warned.get(kind, -math.inf) >= _THROTTLE:
+            self._warned[kind] = now
+            self.get_logger().warning(text)
 
     def _on_joint_state(self, msg):
         try:

@@ -1,0 +1,235 @@
+"""The gaze_controller process on its own, fed by a probe: topics, parameters, services and bad
+input (interfaces.md). No simulator: the probe publishes joint_states and target points on
+wall time (``use_sim_time`` false) and plays the robot by echoing the head commands."""
+
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped
+from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
+from head_kinematics.robot_model import HeadModel
+from head_kinematics.ros_utils import sec_to_stamp
+import numpy as np
+import pytest
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from sensor_msgs.msg import JointState
+from std_srvs.srv import Trigger
+from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from trajectory_msgs.msg import JointTrajectory
+
+pytestmark = pytest.mark.integration
+
+MODEL = HeadModel()
+
+
+class Feeder:
+    """A probe that plays the robot: joint states at 100 Hz following the head commands."""
+
+    def __init__(self, params=None):
+        self.domain = new_domain_id()
+        self.proc = NodeProcess('gaze_controller', 'gaze_controller', self.domain,
+                                params={'use_sim_time': False, 'target_timeout': 0.5,
+                                        **(params or {})})
+        p = self.probe = Probe(self.domain, name='gaze_node_probe')
+        self.head = p.recorder(JointTrajectory, 'head_controller/joint_trajectory')
+        self.goals = p.recorder(PoseStamped, 'base_driver/goal')
+        self.desired = p.recorder(JointState, 'gaze/desired_pose')
+        self.status = p.recorder(DiagnosticArray, 'gaze/status')
+        self.joint_pub = p.publisher(JointState, 'joint_states')
+        self.point_pub = p.publisher(PointStamped, 'target/point')
+        self.pixel_pub = {s: p.publisher(PointStamped, f'target/{s}_pixel')
+                          for s in ('left', 'right')}
+        self.params = p.client(SetParameters, 'gaze_controller/set_parameters')
+        self.q = np.zeros(6)
+        self.echo = True
+        self.timer = p.node.create_timer(0.01, self._tick)
+        p.wait_for_subscribers(self.point_pub)
+        p.wait_for_subscribers(self.joint_pub)
+        p.wait_for_publishers(self.head)
+
+    def _tick(self):
+        last = self.head.last()
+        if self.echo and last is not None:
+            order = [list(last.joint_names).index(n) for n in HEAD_JOINTS]
+            self.q = np.array(last.points[0].positions)[order]
+        self.joint_pub.publish(self.joint_state(self.q))
+
+    def now(self):
+        return time.time()
+
+    def joint_state(self, q, names=ALL_JOINTS, stamp=None):
+        msg = JointState()
+        msg.header.stamp = sec_to_stamp(self.now() if stamp is None else stamp)
+        msg.name = list(names)
+        msg.position = [float(v) for v in q] + [0.0] * (len(names) - 6)
+        msg.velocity = [0.0] * len(names)
+        return msg
+
+    def point(self, xyz, frame='base_link', stamp=None):
+        msg = PointStamped()
+        msg.header.stamp = sec_to_stamp(self.now() if stamp is None else stamp)
+        msg.header.frame_id = frame
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in xyz)
+        self.point_pub.publish(msg)
+
+    def stream(self, xyz, duration, rate=30.0, **kwargs):
+        t_end = time.monotonic() + duration
+        while time.monotonic() < t_end:
+            self.point(xyz, **kwargs)
+            time.sleep(1.0 / rate)
+
+    def set_param(self, name, value):
+        kinds = {str: ('PARAMETER_STRING', 'string_value'),
+                 float: ('PARAMETER_DOUBLE', 'double_value')}
+        kind, field = kinds[type(value)]
+        pv = ParameterValue(type=getattr(ParameterType, kind), **{field: value})
+        req = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
+        return self.probe.call(self.params, req).results[0]
+
+    def close(self):
+        self.probe.node.destroy_timer(self.timer)
+        code = self.proc.stop()
+        self.probe.close()
+        return code
+
+
+@pytest.fixture(scope='module')
+def feeder():
+    f = Feeder()
+    try:
+        yield f
+    finally:
+        code = f.close()
+    assert code == 0
+
+
+def latest_status(f):
+    return {kv.key: kv.value for kv in f.status.last().status[0].values}
+
+
+def test_tracks_a_point_with_named_head_commands_in_range(feeder):
+    feeder.stream((1.5, 0.2, 1.25), 1.0)
+    msg = feeder.head.last()
+    assert list(msg.joint_names) == list(HEAD_JOINTS) and len(msg.points) == 1
+    q = np.array(msg.points[0].positions)
+    assert MODEL.within_limits(q) and q[2] > math.radians(5.0)
+    uv_l, uv_r = MODEL.project_both(q, np.array([1.5, 0.2, 1.25]))
+    cx = MODEL.camera['left'].cx
+    assert abs((uv_l[0] - cx) + (uv_r[0] - cx)) / 2 < 0.5  # symmetric observation pose
+    desired = feeder.desired.last()
+    assert list(desired.name) == list(HEAD_JOINTS) + ['base_yaw', 'base_forward']
+    goal = feeder.goals.last()
+    assert goal.header.frame_id == 'base_link' and goal.pose.position.x == 0.0
+    st = latest_status(feeder)
+    assert st['mode'] == 'track' and st['level'] == 'eyes' and st['strategy'] == 'hierarchy'
+
+
+@pytest.mark.parametrize('kind', ['nan', 'frame', 'future', 'old', 'joints_unknown',
+                                  'joints_duplicated', 'joints_short', 'joints_nan'])
+def test_bad_input_moves_nothing_and_the_node_keeps_running(feeder, kind):
+    feeder.stream((1.5, -0.1, 1.25), 0.5)
+    before = feeder.head.last().points[0].positions
+    n = len(feeder.head)
+    if kind.startswith('joints'):
+        feeder.echo = False
+        q = feeder.q.copy()
+        q[0] = 0.3  # a neck that jumped: would restart the strategy if accepted
+        names = list(ALL_JOINTS)
+        msg = feeder.joint_state(q)
+        if kind == 'joints_unknown':
+            msg.name[0] = 'tail'
+        elif kind == 'joints_duplicated':
+            msg.name[1] = msg.name[0]
+        elif kind == 'joints_short':
+            msg.position = msg.position[:5]
+        else:
+            msg.position[3] = math.nan
+        del names
+        for _ in range(20):
+            feeder.joint_pub.publish(msg)
+            time.sleep(0.01)
+        feeder.echo = True
+        feeder.stream((1.5, -0.1, 1.25), 0.3)
+        assert np.allclose(feeder.head.last().points[0].positions, before, atol=1e-9)
+    else:
+        xyz, frame, stamp = (1.0, -0.8, 1.25), 'base_link', None
+        if kind == 'nan':
+            xyz = (math.nan, 0.0, 1.0)
+        elif kind == 'frame':
+            frame = 'odom'
+        elif kind == 'future':
+            stamp = feeder.now() + 5.0
+        else:
+            stamp = feeder.now() - 5.0
+        for _ in range(10):
+            feeder.point(xyz, frame=frame, stamp=stamp)
+            time.sleep(0.02)
+        time.sleep(0.2)
+        # Cycles on the predicted (still) target may continue; none moves toward the bad one.
+        for msg in feeder.head.snapshot()[n:]:
+            assert np.allclose(msg.points[0].positions, before, atol=1e-6), kind
+    assert feeder.proc.alive()
+    assert 'dropped' in feeder.proc.output()
+
+
+def test_target_loss_stops_the_base_and_holds_the_head(feeder):
+    feeder.stream((1.5, 0.3, 1.25), 0.5)
+    wait_for(lambda: latest_status(feeder)['target_lost'] == '1', 3.0, 'target loss')
+    goal = feeder.goals.last()
+    assert goal.pose.position.x == 0.0 and goal.pose.orientation.z == 0.0
+    hold = np.array(feeder.head.last().points[0].positions)
+    assert np.allclose(hold, feeder.q, atol=1e-9)
+    assert 'target lost' in feeder.proc.output()
+    feeder.stream((1.5, 0.3, 1.25), 0.3)
+    assert latest_status(feeder)['target_lost'] == '0'
+
+
+def test_mode_switch_at_run_time_and_services(feeder):
+    assert feeder.set_param('mode', 'idle').successful
+    feeder.stream((1.5, 0.0, 1.25), 0.3)
+    n = len(feeder.head)
+    feeder.stream((1.5, 0.25, 1.25), 0.3)
+    assert len(feeder.head) == n, 'idle must not command the head'
+    assert latest_status(feeder)['mode'] == 'idle'
+    stop = feeder.probe.client(Trigger, 'gaze_controller/stop')
+    approach = feeder.probe.client(Trigger, 'gaze_controller/approach')
+    assert feeder.probe.call(approach, Trigger.Request()).success
+    feeder.stream((2.0, 0.0, 1.25), 0.5)
+    assert latest_status(feeder)['mode'] == 'approach'
+    goal = feeder.goals.last()
+    assert goal.pose.position.x > 1.0  # facing the target: drives toward it
+    assert feeder.probe.call(stop, Trigger.Request()).success
+    assert wait_for(lambda: feeder.goals.last().pose.position.x == 0.0, 2.0, 'stop') is None
+    assert feeder.set_param('mode', 'dance').successful is False
+    assert feeder.set_param('mode', 'track').successful
+
+
+def test_run_time_parameters_are_validated(feeder):
+    result = feeder.set_param('hierarchy.eye_pan_working_limit', 0.6)  # above gamma_p_max
+    assert not result.successful and 'away from the target' in result.reason
+    result = feeder.set_param('hierarchy.gamma_p_max', 2.0)  # outside its range
+    assert not result.successful
+    assert feeder.set_param('eye_policy', 'verge').successful
+    feeder.stream((1.5, 0.1, 1.25), 0.5)
+    q = np.array(feeder.head.last().points[0].positions)
+    uv_l, uv_r = MODEL.project_both(q, np.array([1.5, 0.1, 1.25]))
+    assert abs(uv_l[0] - MODEL.camera['left'].cx) < 0.5  # both centred
+    assert abs(uv_r[0] - MODEL.camera['right'].cx) < 0.5
+    assert feeder.set_param('eye_policy', 'symmetric').successful
+
+
+@pytest.mark.parametrize('params, name', [
+    ({'hierarchy.eye_pan_working_limit': 0.6}, 'eye_pan_working_limit'),
+    ({'mode': 'dance'}, 'mode'),
+    ({'target_timeout': -1.0}, 'target_timeout'),
+])
+def test_refuses_invalid_parameters_at_start_up(params, name):
+    proc = NodeProcess('gaze_controller', 'gaze_controller', new_domain_id(), params=params)
+    try:
+        proc.proc.wait(30.0)
+    finally:
+        proc.stop()
+    assert proc.proc.returncode == 2
+    assert name in proc.output()
