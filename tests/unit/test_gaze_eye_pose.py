@@ -134,11 +134,18 @@ def test_verge_centres_both_images():
     rng = np.random.default_rng(13)
     for point in random_targets(rng, 100):
         q_head = rng.uniform(-0.3, 0.3, 2)
-        pose = verge_eye_pose(GEOM, head_frame_target(GEOM, point, q_head))
+        hp, ht, *_ = GEOM.paper_from_joints([q_head[0], q_head[1], 0, 0, 0, 0])
+        pose = verge_eye_pose(GEOM, head_frame_target(GEOM, point, q_head), hp, ht)
         assert pose.ok
         (du_l, dv_l), (du_r, dv_r) = offsets_by_model(MODEL, joints_of(GEOM, pose, q_head),
                                                       point)
         assert max(abs(du_l), abs(dv_l), abs(du_r), abs(dv_r)) <= 1e-6
+
+
+def test_verge_unreachable_is_reported_and_clamped():
+    pose = verge_eye_pose(GEOM, head_frame_target(GEOM, np.array([0.3, 1.5, 1.25])))
+    assert not pose.ok and 'limit' in pose.reason
+    assert max(abs(pose.l_pan), abs(pose.r_pan)) <= GEOM.eye_pan_range[1] + 1e-12
 
 
 def test_verge_agrees_with_a_numerical_solver_with_hand_eye_offsets():

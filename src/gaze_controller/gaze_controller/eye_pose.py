@@ -9,8 +9,8 @@
   joint ranges, behind a camera, or spurious (from squaring) are dropped; the remaining root
   with the smallest residual wins (ties: the one nearest the reference angle). No root in range
   means the eyes cannot reach the pose: the head must help.
-* ``verge``: each eye's optical axis through the target (the principal point on the target),
-  in closed form per eye, with the hand-eye offset of the description.
+* ``verge``: each eye's optical axis through the target (the principal point on the target):
+  ``HeadModel.verge_eyes``' closed form, in the paper's frames.
 
 All angles here are paper angles (camera style, pan positive to the right, tilt positive
 down, rad); ``geometry.HeadGeometry`` converts from and to URDF joints. Pure Python/numpy.
@@ -18,6 +18,10 @@ down, rad); ``geometry.HeadGeometry`` converts from and to URDF joints. Pure Pyt
 
 from dataclasses import dataclass
 import math
+
+import numpy as np
+
+from .geometry import pan_tilt_matrix
 
 __all__ = [
     'EyePose',
@@ -421,66 +425,32 @@ def _best_effort(geom, p_head, reason, passes, pan_range, tilt_range):
     return EyePose(pan, tilt, pan, tilt, False, dul + dur, dvl + dvr, passes, reason)
 
 
-def _verge_one(geom, side, p_head):
-    """Paper (pan, tilt) that put the target on ``side``'s optical axis, or None."""
-    m = geom.module[side]
-    p = (p_head[0] - m[0], p_head[1] - m[1], p_head[2] - m[2])
-    R = geom.hand_eye_R[side]
-    r = (float(R[0, 2]), float(R[1, 2]), float(R[2, 2]))  # optical axis in the eye frame
-    ph = geom.hand_eye_p[side]
-    # The axis point ph + lam r must reach the target's distance from the rotation centre.
-    b = ph[0] * r[0] + ph[1] * r[1] + ph[2] * r[2]
-    disc = b * b - (ph[0] ** 2 + ph[1] ** 2 + ph[2] ** 2) + (p[0] ** 2 + p[1] ** 2 + p[2] ** 2)
-    if disc < 0.0:
-        return None
-    lam = -b + math.sqrt(disc)
-    if lam <= _Z_MIN:
-        return None
-    w = (ph[0] + lam * r[0], ph[1] + lam * r[1], ph[2] + lam * r[2])
-    # Tilt: the y row of R_t(t) w must equal p_y: w_y cos t + w_z sin t = p_y.
-    amp = math.hypot(w[1], w[2])
-    if amp < 1e-12 or abs(p[1]) > amp:
-        return None
-    base = math.atan2(w[2], w[1])
-    delta = math.acos(max(-1.0, min(1.0, p[1] / amp)))
-    best = None
-    for t in (base + delta, base - delta):
-        t = math.atan2(math.sin(t), math.cos(t))
-        tz = -math.sin(t) * w[1] + math.cos(t) * w[2]
-        pan = math.atan2(p[0], p[2]) - math.atan2(w[0], tz)
-        pan = math.atan2(math.sin(pan), math.cos(pan))
-        key = abs(t)
-        if best is None or key < best[0]:
-            best = (key, pan, t)
-    return best[1], best[2]
+def verge_eye_pose(geom, p_head, head_pan=0.0, head_tilt=0.0):
+    """Both eyes centred on a head-frame target (camera style, m), head at paper angles (rad).
 
-
-def verge_eye_pose(geom, p_head, pan_ranges=None, tilt_ranges=None):
-    """Both eyes centred on a head-frame target (camera style, m): closed form per eye.
-
-    ``pan_ranges`` / ``tilt_ranges`` are dicts side -> (lo, hi) in paper angles (rad); default
-    the joint ranges. An angle outside its range is clamped and the pose reported not ok.
+    The closed form is ``HeadModel.verge_eyes`` (each optical axis through the target, any
+    hand-eye offset); this wraps it in the paper's frames. Unreachable poses come back clamped
+    into the ranges with ``ok`` False and the limit named in ``reason``.
     """
-    pan_ranges = pan_ranges or geom.eye_pan_range_side
-    tilt_ranges = tilt_ranges or geom.eye_tilt_range_side
-    p_head = (float(p_head[0]), float(p_head[1]), float(p_head[2]))
-    angles = {}
-    ok, reason = True, ''
-    for side in ('left', 'right'):
-        sol = _verge_one(geom, side, p_head)
-        if sol is None:
-            m = geom.module[side]
-            sol = _direction_angles([p_head[i] - m[i] for i in range(3)])
-            ok, reason = False, f'{side} eye cannot centre the target'
-        pan, tilt = sol
-        (plo, phi), (tlo, thi) = pan_ranges[side], tilt_ranges[side]
-        if not (plo <= pan <= phi and tlo <= tilt <= thi):
-            ok, reason = False, f'{side} eye out of range'
-        angles[side] = (min(phi, max(plo, pan)), min(thi, max(tlo, tilt)))
-    (lp, lt), (rp, rt) = angles['left'], angles['right']
+    R = pan_tilt_matrix(head_pan, head_tilt)
+    p_robot = R @ np.asarray(p_head, dtype=float)
+    q_neck = geom.joints_from_paper(head_pan, head_tilt, 0.0, 0.0, 0.0, 0.0)[:2]
+    sol = geom.model.verge_eyes(geom.base_from_robot(p_robot), float(q_neck[0]),
+                                float(q_neck[1]))
+    q = sol.q if sol.reachable else sol.q_nearest
+    if q is None:
+        ml, mr = geom.module['left'], geom.module['right']
+        pan, tilt = _direction_angles([p_head[i] - 0.5 * (ml[i] + mr[i]) for i in range(3)])
+        lo, hi = geom.eye_pan_range
+        tlo, thi = geom.eye_tilt_range
+        pan, tilt = min(hi, max(lo, pan)), min(thi, max(tlo, tilt))
+        angles = (pan, tilt, pan, tilt)
+    else:
+        angles = geom.paper_from_joints(q)[2:]
+    lp, lt, rp, rt = angles
     (dul, dvl), (dur, dvr) = geom.offsets(p_head, lp, lt, rp, rt)
-    return EyePose(lp, lt, rp, rt, ok, max(abs(dul), abs(dur)), max(abs(dvl), abs(dvr)), 1,
-                   reason)
+    return EyePose(lp, lt, rp, rt, bool(sol.reachable), max(abs(dul), abs(dur)),
+                   max(abs(dvl), abs(dvr)), 1, sol.reason)
 
 
 def eye_pose(policy, geom, p_head, **kwargs):

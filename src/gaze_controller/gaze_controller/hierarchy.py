@@ -297,12 +297,12 @@ class HierarchyStrategy(GazeStrategy):
 
     # -- pieces ------------------------------------------------------------------------------
 
-    def _eyes(self, p_head):
-        cfg = self.cfg
-        if cfg.eye_policy == 'symmetric':
+    def _eyes(self, p_head, head_pan, head_tilt):
+        """Eye pose of the policy for a head-frame target, head at paper angles (rad)."""
+        if self.cfg.eye_policy == 'symmetric':
             return eye_pose('symmetric', self.geom, p_head, pan_ref=self._eye_ref[0],
                             tilt_ref=self._eye_ref[1])
-        return eye_pose('verge', self.geom, p_head)
+        return eye_pose('verge', self.geom, p_head, head_pan=head_pan, head_tilt=head_tilt)
 
     def _limiting_module(self, side):
         """The eye module farther from the target's side (side +1: right, -1: left)."""
@@ -461,7 +461,7 @@ class HierarchyStrategy(GazeStrategy):
         p_head = geom.head_from_robot(p_robot, hp, ht)
         gamma_p = math.atan2(p_head[0], p_head[2])
         gamma_t = math.atan2(p_head[1], p_head[2])
-        eye = self._eyes(p_head)
+        eye = self._eyes(p_head, hp, ht)
         hp_new = self._update_pan(p_robot, hp, ht, p_head, gamma_p, eye)
         ht_new = self._update_tilt(p_robot, hp_new, ht, p_head, gamma_t, eye)
         if self._pan_active and ht_new != ht:
@@ -503,7 +503,7 @@ class HierarchyStrategy(GazeStrategy):
                  eye_check=None, gammas=(math.nan, math.nan), phase=''):
         geom = self.geom
         hp_eye, ht_eye = self._eye_head(hp_meas, ht_meas, hp_cmd, ht_cmd)
-        eye = self._eyes(geom.head_from_robot(p_robot, hp_eye, ht_eye))
+        eye = self._eyes(geom.head_from_robot(p_robot, hp_eye, ht_eye), hp_eye, ht_eye)
         self._eye_ref = (0.5 * (eye.l_pan + eye.r_pan), 0.5 * (eye.l_tilt + eye.r_tilt))
         q = geom.joints_from_paper(hp_cmd, ht_cmd, eye.l_pan, eye.l_tilt, eye.r_pan,
                                    eye.r_tilt)
@@ -539,7 +539,7 @@ class HierarchyStrategy(GazeStrategy):
         hp, ht = self._head
         p_head = geom.head_from_robot(p_robot, 0.0, ht)
         gamma_t = math.atan2(p_head[1], p_head[2])
-        eye = self._eyes(p_head)
+        eye = self._eyes(p_head, 0.0, ht)
         ht_new = self._update_tilt(p_robot, 0.0, ht, p_head, gamma_t, eye)
         ht_cmd = max(-cfg.head_tilt_max, min(cfg.head_tilt_max, ht_new))
         self._pan_active = False
