@@ -234,6 +234,12 @@ def _start_approach(client, recorder, term, timeout=20.0):
     return None if response.success else f'gaze_controller/approach: {response.message}'
 
 
+def _analysis_policy(args):
+    """The eye policy the pixel errors are measured against: the virtual mechanism fixates
+    (both eyes centred on the target, paper 001), the hierarchy follows ``--eye-policy``."""
+    return 'verge' if args.strategy == 'virtual_mechanism' else args.eye_policy
+
+
 def _params(args):
     from launcher.suite import parse_assignment
     params = {'sim_bridge': {'scenario': args.scenario},
@@ -358,7 +364,7 @@ def main(argv=None):
 
     term.say(f'[demo] analysing {bag.message_count} recorded messages')
     messages = read_bag(out / 'recording', topics=RECORDED_FOR_ANALYSIS)
-    run = build_run(messages, scenario=args.scenario, policy=args.eye_policy,
+    run = build_run(messages, scenario=args.scenario, policy=_analysis_policy(args),
                     t_start=t_start, t_end=t_end)
     summary = summarize(run)
     text = format_summary(summary)

@@ -44,6 +44,7 @@ def plot_image_coordinates(run, path):
     limits = {'u': run.width, 'v': run.height}
     for ax, (side, k, axis) in zip(axes.ravel(order='F'), panels):
         t = _rel(run, s['t'])
+        _shade_out_of_view(ax, t, s['visible'])
         ax.plot(t, s[side][:, k], **_TRUE)
         ax.plot(t, s[f'desired_{side}'][:, k], **_DESIRED)
         ts, uv = seen[side]
@@ -64,9 +65,24 @@ def plot_image_coordinates(run, path):
     return _save(fig, path)
 
 
+def _shade_out_of_view(ax, t, visible):
+    """Grey bands where the target is outside one of the images (nothing can see it)."""
+    labelled = False
+    start = None
+    for i, ok in enumerate(list(visible) + [True]):
+        if not ok and start is None:
+            start = i
+        elif ok and start is not None:
+            end = t[min(i, len(t) - 1)]
+            ax.axvspan(t[start], end, color='0.85', zorder=0,
+                       label=None if labelled else 'target outside an image')
+            labelled = True
+            start = None
+
+
 def _fit_ylim(ax, a, b, centre, size):
     values = np.concatenate([np.asarray(a, float), np.asarray(b, float), [centre]])
-    values = values[np.isfinite(values)]
+    values = values[np.isfinite(values) & (values > -0.5 * size) & (values < 1.5 * size)]
     if values.size == 0:
         return
     lo = min(np.percentile(values, 1), centre)

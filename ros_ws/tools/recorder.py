@@ -185,11 +185,9 @@ class TopicRecorder:
         self.counts[topic] += 1
 
     def stop(self):
-        """Unsubscribe from everything."""
+        """Stop recording. The subscriptions stay until the client closes: destroying them
+        under its spinning executor thread would race it."""
         self._recording = False
-        for sub in self._subs.values():
-            self.client.node.destroy_subscription(sub)
-        self._subs.clear()
 
     @property
     def topics(self):
