@@ -29,7 +29,9 @@ class BaseDriverNode(Node):
         bounds = limits_from_base(base)
 
         def param(name, default, description, **kwargs):
-            return declare_parameter(self, name, default, description, **kwargs)
+            # Read at start-up only: refuse run-time changes rather than ignore them.
+            return declare_parameter(self, name, default, description, read_only=True,
+                                     **kwargs)
 
         def limit(name, key, default, description):
             bound, unit = bounds[key]
