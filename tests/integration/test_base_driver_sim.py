@@ -156,6 +156,7 @@ def rig():
 def test_quarter_turn_goal_turns_the_robot_90_degrees(rig):
     before, after = rig.run_goal(math.radians(90.0), 0.0)
     turn = math.degrees(yaw_of(after.pose) - yaw_of(before.pose))
+    print(f'90 deg goal: turned {turn:.4f} deg')
     assert turn == pytest.approx(90.0, abs=1.0)
     rel = relative(before.pose, after.pose)
     assert math.hypot(rel[0, 3], rel[1, 3]) < 0.01     # in place
@@ -164,6 +165,7 @@ def test_quarter_turn_goal_turns_the_robot_90_degrees(rig):
 def test_one_metre_goal_moves_the_robot_one_metre_ahead(rig):
     before, after = rig.run_goal(0.0, 1.0)
     rel = relative(before.pose, after.pose)
+    print(f'1 m goal: {rel[0, 3]:.5f} m ahead, {rel[1, 3]:+.5f} m sideways')
     assert rel[0, 3] == pytest.approx(1.0, abs=0.01)
     assert abs(rel[1, 3]) < 0.01
     assert abs(math.degrees(yaw_of(after.pose) - yaw_of(before.pose))) < 1.0
