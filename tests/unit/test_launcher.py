@@ -289,3 +289,10 @@ def test_cli_refuses_an_unknown_node():
                          capture_output=True, text=True, timeout=30)
     assert out.returncode == 2
     assert 'unknown node' in out.stderr
+
+
+def test_log_dir_keeps_each_nodes_raw_output(tmp_path):
+    sup, sink = run_supervisor([ProcessSpec('talker', py("print('one'); print('two')"))],
+                               log_dir=tmp_path / 'logs')
+    assert (tmp_path / 'logs' / 'talker.log').read_text() == 'one\ntwo\n'
+    assert sup.exit_code == 0
