@@ -220,6 +220,26 @@ def test_run_time_parameters_are_validated(feeder):
     assert feeder.set_param('eye_policy', 'symmetric').successful
 
 
+def test_strategy_switch_at_run_time_continues_without_a_jump(feeder):
+    from gaze_controller.strategy import load_strategies
+    others = sorted(set(load_strategies()) - {'hierarchy'})
+    if not others:
+        pytest.skip('only the hierarchy strategy is registered')
+    feeder.stream((1.5, 0.6, 1.25), 1.0)  # 22 deg left: the eyes turn, maybe the head
+    q_before = feeder.q.copy()
+    n = len(feeder.head)
+    assert feeder.set_param('strategy', others[0]).successful
+    feeder.stream((1.5, 0.6, 1.25), 0.2)
+    first = np.array(feeder.head.snapshot()[n].points[0].positions)
+    # Started from the measured pose: the first command is a small step, not a jump.
+    assert np.abs(first - q_before).max() < math.radians(5.0)
+    assert latest_status(feeder)['strategy'] == others[0]
+    assert feeder.set_param('strategy', 'hierarchy').successful
+    feeder.stream((1.5, 0.6, 1.25), 0.5)
+    assert latest_status(feeder)['strategy'] == 'hierarchy'
+    assert MODEL.within_limits(np.array(feeder.head.last().points[0].positions))
+
+
 @pytest.mark.parametrize('params, name', [
     ({'hierarchy.eye_pan_working_limit': 0.6}, 'eye_pan_working_limit'),
     ({'mode': 'dance'}, 'mode'),
