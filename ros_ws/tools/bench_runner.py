@@ -120,7 +120,7 @@ HEADLINES = {
                          'latency_*.latency_ms.median'],
     'bench_kinematics': ['fk_single_us', 'fk_batch_us_per_config', 'verge_ik_us',
                          'ik_speedup'],
-    'bench_gaze': ['*solve*', '*ratio*', '*speedup*', '*cycle*median*'],
+    'bench_gaze': ['*.desired_pose_us', '*.numerical_us', '*.speedup', '*.cycle_median_us'],
 }
 HEADLINE_FALLBACK = 8
 
