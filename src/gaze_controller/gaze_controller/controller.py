@@ -68,7 +68,8 @@ CONTROLLER_PARAMETERS = (
     ParameterSpec('single_camera_gain', 0.8, 'fraction of the pixel offset one look-and-move '
                   'step of the eyes corrects (1: all at once)', '', 0.05, 1.0),
     ParameterSpec('prediction_gap', 0.06, 'when no target point arrived for this long, '
-                  'cycles continue on the predicted target at this period (0: never)', 's',
+                  'cycles continue on the predicted target at this period (0 at start-up: '
+                  "never; the node's timer period, half of it, is fixed at start-up)", 's',
                   0.0, 1.0),
     ParameterSpec('max_stamp_age', 1.0, 'target points and pixels older than this (node '
                   'clock) are dropped', 's', 0.01, 10.0),

@@ -17,6 +17,12 @@ A working limit above its trigger is refused (``ValueError``): the head would th
 limiting eye at an angle larger than the one that fired the trigger, i.e. turn away from the
 target (the A.4 note), and the levels would chatter.
 
+Reported level: ``base`` while the base turns (or drives), ``head`` while a head level is
+engaged (even while the neck holds inside the hysteresis band), else ``eyes``. In ``approach``
+the phases are ``turn`` (base to the bearing, neck pan to 0), ``drive`` (straight, neck tilt
+and eyes fine-tuning) and ``arrived`` (the base holds; eyes and neck keep tracking; a new
+approach starts when the mode is set again).
+
 Angles in this module are paper angles (camera style, pan positive right, tilt positive down);
 ``HeadGeometry`` converts to URDF joints. Pure Python/numpy, no rclpy.
 """
