@@ -315,11 +315,6 @@ def test_steps_inside_the_eye_range_settle_fast_with_the_eyes_only(rig):
         jumps.append(rig.put_target(math.radians(azimuth), elevation=math.radians(elevation)))
         rig.wait_sim(1.5)
     s = rig.samples(t_start, rig.now())
-    if PLOTS:
-        import json
-        json.dump({'jumps': jumps, 'points': [stamp(m) for m in rig.points.snapshot()],
-                   'desired': [(stamp(m), list(m.position)) for m in rig.desired.snapshot()]},
-                  open(Path(PLOTS) / 'steps.json', 'w'))
     rig.plot('steps', s)
     assert_still(s, 'steps')
     for i, t_jump in enumerate(jumps):
@@ -362,6 +357,7 @@ def test_target_loss_stops_the_base_holds_the_head_and_resumes(rig):
     assert eu.max() <= 2.0 and ev.max() <= 2.0, (eu.max(), ev.max())
 
 
+@pytest.mark.slow
 def test_orbit(rig):
     t0 = rig.reset('orbit')
     # Lead-in (2 s) plus the 200 deg sweep at 10 deg/s, and time to come to rest.
