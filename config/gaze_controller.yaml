@@ -59,7 +59,8 @@ gaze_controller:
       limit_margin: 0.2                # [-] joint_limits: end zone, fraction of the range
       nod_amplitude: 0.1               # [rad] nod: neck tilt A sin(2 pi f t)
       nod_frequency: 0.25              # [Hz]
-      base_follow_gain: 0.5            # [1/s] posture / joint_limits: base turns to face target
+      base_follow_gain: 1.0            # [1/s] posture / joint_limits: base turns to face target
+      base_follow_deadzone: 0.2617993877991494  # [rad] 15 deg of azimuth left to the head
       project_null_space: true         # false: null-space rates unprojected (disturb gaze)
       singular_threshold: 0.05         # [-] damping below this fraction of the nominal sigma
       max_damping: 0.05                # [-] lambda at a singularity, fraction of nominal sigma
@@ -69,5 +70,6 @@ gaze_controller:
       max_base_rate: 1.0               # [rad/s]
       max_base_lead: 0.5               # [rad] base goal ahead of the measured heading
       base_yaw_acceleration: 2.5       # [rad/s^2] base_driver's yaw_acceleration
+      base_min_rate: 0.01              # [rad/s] slower: the base holds, the eyes take its share
       resync_threshold: 0.15           # [rad] command lead over the measured joints
       joint_offsets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [rad] deliberate model error (control)

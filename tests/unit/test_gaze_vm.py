@@ -49,6 +49,7 @@ def simulate(model, target_fn, duration, controller=None, true_model=None, base_
     ctrl = controller or VirtualMechanismController(model, **options)
     q = np.zeros(6)
     heading, yaw_rate = 0.0, 0.0
+    head_velocity = np.zeros(6)
     ctrl.reset(q)
     dt = 1.0 / RATE
     out = {'t': [], 'error': [], 'q': [], 'heading': [], 'steps': []}
@@ -60,9 +61,11 @@ def simulate(model, target_fn, duration, controller=None, true_model=None, base_
         velocity = rot_z(-(heading + yaw_rate * dt)) @ (
             target_fn(t + dt + h) - target_fn(t + dt - h)) / (2 * h)
         step = ctrl.step(target_base, q, 0.0 if k == 0 else dt, yaw_rate,
-                         velocity if feedforward else None, dt)
-        q = q + np.clip(step.head - q, -true_model.max_velocity * dt,
+                         velocity if feedforward else None, dt, head_velocity)
+        moved = np.clip(step.head - q, -true_model.max_velocity * dt,
                         true_model.max_velocity * dt)
+        q = q + moved
+        head_velocity = moved / dt
         yaw_rate = float(np.clip(step.base_yaw / base_lag, -1.0, 1.0))
         heading += yaw_rate * dt
         uv = true_model.project_both(q, rot_z(-heading) @ target_fn(t + dt))
@@ -214,11 +217,14 @@ def test_orbit_shares_the_turn_between_base_head_and_eyes(model):
     def orbit(t):
         a = min(10.0 * t, 200.0) * DEG
         return np.array([1.2 * np.cos(a), 1.2 * np.sin(a), 1.25])
-    run = simulate(model, orbit, 21.0)
+    run = simulate(model, orbit, 22.0)
     assert np.percentile(run['error'][30:], 95) < 6.0
-    turned = run['heading'][-1]
-    assert 0.0 < turned < 200.0 * DEG - 20.0 * DEG
-    assert np.all(model.within_limits(run['q']))
+    # At the end of the sweep the head still covers the dead zone of the base posture and the
+    # lag of the base (the base turns less than the target); it keeps range to spare.
+    turned = run['heading'][np.searchsorted(run['t'], 20.0)]
+    assert 0.0 < turned < (200.0 - 15.0) * DEG
+    margin = 5.0 * DEG
+    assert np.all((run['q'] > model.lower + margin) & (run['q'] < model.upper - margin))
 
 
 def test_nod_in_the_null_space_keeps_the_fixation(model):

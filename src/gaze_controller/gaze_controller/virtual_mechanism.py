@@ -49,9 +49,10 @@ Design decisions:
   error term uses the target one cycle back along its velocity relative to the turning base:
   ``e = r - (r_dot - yaw_rate z x r) dt - x_vm``.
 * Null-space tasks: ``posture`` (``q_dot_n = -K_n (q - q_0)`` on the neck and eyes; the
-  base's posture is facing the target, ``q_dot_n = K_b * azimuth``: a heavy base moved only
-  through its weight would leave the eyes and the neck at their limits on a target that keeps
-  going round, with no range left to absorb the base's lag),
+  base's posture is facing the target, ``q_dot_n = K_b * azimuth`` beyond a dead zone the
+  head covers alone: a heavy base moved only through its weight would leave the eyes and the
+  neck at their limits on a target that keeps going round, with no range left to absorb the
+  base's lag),
   ``joint_limits`` (the same pull, but only inside a ``limit_margin`` zone at each end of a
   range), ``nod`` (paper 001 section 3.3: the neck tilt tracks ``A sin(2 pi f t)``, with its
   velocity as feedforward; the other joints get 0) and ``none``. ``project_null_space = False``
@@ -150,14 +151,19 @@ def damping_factor(sigma_min, sigma_threshold, max_damping):
 
 
 def resolve_rates(J, weights, task_rate, null_rate, lower_rate, upper_rate, *,
-                  project=True, sigma_threshold=0.0, max_damping=0.0):
+                  project=True, sigma_threshold=0.0, max_damping=0.0, prescribed=None):
     """Joint rates ``J# task_rate + N null_rate`` inside per-joint rate bounds.
 
     A joint that leaves ``[lower_rate, upper_rate]`` is fixed at the bound it crossed, its
     contribution is moved to the task side and the free joints are solved again (at most n
     passes), so the task is kept exactly while the free joints can still do it. With
-    ``project=False`` the null rate is added unprojected. Returns ``(q_dot (n,), damping,
-    sigma_min, saturated (n,) bool)``; damping and sigma_min are those of the last pass.
+    ``project=False`` the null rate is added unprojected.
+
+    ``prescribed`` ``{joint index: rate}`` is a secondary task with priority below the main
+    one: the null-space motion ``N[:, P] s`` that gives those joints exactly those rates is
+    added (a joint motion the projector would otherwise shrink; without ``project`` the rates
+    are added as they are). Returns ``(q_dot (n,), damping, sigma_min, saturated (n,) bool)``;
+    damping and sigma_min are those of the last pass.
     """
     J, w = _check_jacobian(J, weights)
     n = J.shape[1]
@@ -181,6 +187,17 @@ def resolve_rates(J, weights, task_rate, null_rate, lower_rate, upper_rate, *,
             rates = rates + null_rate[free] - exact @ (Jf @ null_rate[free])
         else:
             rates = rates + null_rate[free]
+        if prescribed:
+            index = np.flatnonzero(free)
+            cols = [int(np.flatnonzero(index == i)[0]) for i in prescribed if free[i]]
+            wanted = np.array([prescribed[i] for i in prescribed if free[i]])
+            if cols and project:
+                N = np.eye(len(index)) - exact @ Jf
+                block = N[np.ix_(cols, cols)]
+                if np.linalg.cond(block) < 1e6:
+                    rates = rates + N[:, cols] @ np.linalg.solve(block, wanted - rates[cols])
+            elif cols:
+                rates[cols] = rates[cols] + wanted
         q_dot[free] = rates
         excess = np.maximum(np.maximum(q_dot - hi, lo - q_dot), 0.0)
         excess[~free] = 0.0
@@ -276,11 +293,13 @@ class VirtualMechanismController:
 
     def __init__(self, model, *, include_base=True, weights=DEFAULT_WEIGHTS, gain=5.0,
                  null_space='posture', null_gain=1.0, posture=(0.0,) * 6, limit_margin=0.2,
-                 nod_amplitude=0.15, nod_frequency=0.25, base_follow_gain=0.0,
+                 nod_amplitude=0.1, nod_frequency=0.25, base_follow_gain=1.0,
+                 base_follow_deadzone=0.2617993877991494,
                  project_null_space=True,
                  singular_threshold=0.05, max_damping=0.05, min_length=0.1, max_length=20.0,
                  max_length_rate=10.0, velocity_scale=0.95, max_base_rate=1.0,
-                 max_base_lead=0.5, base_yaw_acceleration=2.5, resync_threshold=0.15,
+                 max_base_lead=0.5, base_yaw_acceleration=2.5, base_min_rate=0.01,
+                 resync_threshold=0.15,
                  max_dt=0.2):
         self.model = model
         self.include_base = bool(include_base)
@@ -306,6 +325,7 @@ class VirtualMechanismController:
         self.nod_amplitude = float(nod_amplitude)
         self.nod_frequency = float(nod_frequency)
         self.base_follow_gain = float(base_follow_gain)
+        self.base_follow_deadzone = float(base_follow_deadzone)
         self.project_null_space = bool(project_null_space)
         self.min_length = float(min_length)
         self.max_length = float(max_length)
@@ -316,6 +336,7 @@ class VirtualMechanismController:
         if base_yaw_acceleration <= 0.0:
             raise ValueError(f'base_yaw_acceleration must be > 0, got {base_yaw_acceleration}')
         self.base_yaw_acceleration = float(base_yaw_acceleration)
+        self.base_min_rate = float(base_min_rate)
         self.resync_threshold = float(resync_threshold)
         self.max_dt = float(max_dt)
         off = 1 if self.include_base else 0
@@ -345,21 +366,29 @@ class VirtualMechanismController:
         self.phase_time = 0.0
 
     def _null_rates(self, q_vm, phase_time, target):
+        """Null-space rates (VM order) and prescribed joint rates ``{index: rate}``."""
         rates = np.zeros_like(q_vm)
+        prescribed = {}
         head = q_vm[self._head_idx]
+        if self.null_space == 'nod':
+            # A prescribed rate, not a null-space rate: the projector would shrink the nod
+            # (the heavier neck tilt is partly undone by itself), and the tilt must follow.
+            tilt = int(self._head_idx[1])
+            prescribed[tilt] = float(nod_rates(q_vm[tilt], phase_time, self.nod_amplitude,
+                                               self.nod_frequency, self.null_gain))
+            return rates, prescribed
         if self.null_space == 'posture':
             rates[self._head_idx] = posture_rates(head, self.posture, self.null_gain)
         elif self.null_space == 'joint_limits':
             rates[self._head_idx] = joint_limit_rates(
                 head, self.model.lower, self.model.upper, self.limit_margin, self.null_gain)
-        if self.include_base and self.null_space in ('posture', 'joint_limits'):
-            # The base's posture is facing the target (the neck axis is base_link's z axis).
-            rates[0] = self.base_follow_gain * np.arctan2(target[1], target[0])
-        elif self.null_space == 'nod':
-            tilt = self._head_idx[1]
-            rates[tilt] = nod_rates(q_vm[tilt], phase_time, self.nod_amplitude,
-                                    self.nod_frequency, self.null_gain)
-        return rates
+        if self.include_base and self.null_space != 'none':
+            # The base's posture is facing the target (the neck axis is base_link's z axis),
+            # give or take a dead zone that the head covers alone.
+            azimuth = np.arctan2(target[1], target[0])
+            beyond = np.sign(azimuth) * max(abs(azimuth) - self.base_follow_deadzone, 0.0)
+            rates[0] = self.base_follow_gain * beyond
+        return rates, prescribed
 
     def _rate_bounds(self, dt):
         n = self.weights.size
@@ -376,13 +405,15 @@ class VirtualMechanismController:
         # q_c stays inside the ranges, so standing still is always allowed.
         return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
 
-    def step(self, target_base, q_measured, dt, yaw_rate=0.0, target_velocity=None, lead=0.0):
+    def step(self, target_base, q_measured, dt, yaw_rate=0.0, target_velocity=None, lead=0.0,
+             head_velocity=None):
         """One control cycle; returns a :class:`VmStep`.
 
         ``target_base`` (3,) m in base_link at the instant the commands act, ``lead`` s after
-        the newest joint state; ``q_measured`` (6,) rad; ``dt`` s since the previous cycle;
-        ``yaw_rate`` the measured base yaw rate (rad/s); ``target_velocity`` (3,) m/s the
-        target's own velocity in the same base_link axes (None: still).
+        the newest joint state; ``q_measured`` (6,) rad and ``head_velocity`` (6,) rad/s (None:
+        unknown) of that joint state; ``dt`` s since the previous cycle; ``yaw_rate`` the
+        measured base yaw rate (rad/s); ``target_velocity`` (3,) m/s the target's own velocity
+        in the same base_link axes (None: still).
         """
         target_base = np.asarray(target_base, dtype=float)
         q_measured = np.asarray(q_measured, dtype=float)
@@ -398,15 +429,24 @@ class VirtualMechanismController:
         self.commanded_heading = float(np.clip(self.commanded_heading,
                                                frame_heading - self.max_base_lead,
                                                frame_heading + self.max_base_lead))
-        lead = self.q_c - q_measured
-        self.q_c = q_measured + np.clip(lead, -self.resync_threshold, self.resync_threshold)
+        ahead = self.q_c - q_measured
+        self.q_c = q_measured + np.clip(ahead, -self.resync_threshold, self.resync_threshold)
+        # The neck's steppers lag their commands (slow acceleration ramp): the kinematics use
+        # the neck where its measured motion puts it a cycle before the commands act, so that
+        # the eyes are solved for the neck's real motion; the eyes reach their commands at once.
+        q_kin = self.q_c.copy()
+        neck_rate = None
+        if head_velocity is not None:
+            neck_rate = np.asarray(head_velocity, dtype=float)[:2]
+            q_kin[:2] = np.clip(q_measured[:2] + neck_rate * max(float(lead) - dt, 0.0),
+                                self.model.lower[:2], self.model.upper[:2])
 
         r_dot = np.zeros(3) if target_velocity is None else np.asarray(target_velocity, float)
         r = target_base
         if self.lengths is None:
             self.lengths = self._lengths_towards(self.q_c, r)
 
-        tips, J = self.model.vm_tips_and_jacobian(self.q_c, self.lengths,
+        tips, J = self.model.vm_tips_and_jacobian(q_kin, self.lengths,
                                                   include_base=self.include_base)
         error = np.concatenate([r - tips[0], r - tips[1]])
         # Where the target was a cycle ago relative to the base (its own motion less the
@@ -416,28 +456,47 @@ class VirtualMechanismController:
         task_error = np.concatenate([behind - tips[0], behind - tips[1]])
         task_rate = np.tile(r_dot, 2) + self.gain * task_error
         q_vm = self._vm_vector()
-        null_rate = self._null_rates(q_vm, self.phase_time, r)
+        null_rate, prescribed = self._null_rates(q_vm, self.phase_time, r)
         period = dt if dt > 0.0 else 1.0 / 30.0
         lo, hi = self._rate_bounds(period)
         solve = dict(project=self.project_null_space,
                      sigma_threshold=self.singular_threshold * self._sigma_nominal,
                      max_damping=self.max_damping * self._sigma_nominal)
-        q_dot, damping, sigma_min, saturated = resolve_rates(
-            J, self.weights, task_rate, null_rate, lo, hi, **solve)
-        base_rate = float(q_dot[0]) if self.include_base else 0.0
-        base_saturated = bool(saturated[0])
-        if dt <= 0.0:
+        # The weighted solution commands the slow joints (base, neck) ...
+        command, damping, sigma_min, saturated = resolve_rates(
+            J, self.weights, task_rate, null_rate, lo, hi, prescribed=prescribed, **solve)
+        if dt <= 0.0 and self.include_base:
             # The first cycle after a reset commands nothing new: keep the measured base rate.
-            base_rate = float(yaw_rate)
-        if self.include_base:
-            # The base follows its goal with a lag of its own: the head and the virtual links
-            # move for the base rate measured (the weighted solution with that joint fixed), so
-            # the eyes absorb the base's lag and jerks at once instead of through K_p.
-            lo[0] = hi[0] = float(np.clip(yaw_rate, lo[0], hi[0]))
-            q_dot, damping, sigma_min, saturated = resolve_rates(
+            command[0] = yaw_rate
+        # ... which follow with lags of their own: the eyes and the virtual links are solved
+        # again with the slow joints fixed at their measured rates, so the eyes absorb the
+        # base's and the neck's lag and jerks at once instead of through K_p. Without the
+        # projection (paper 001's comparison case) the neck's motion stays a disturbance.
+        slow = ([0] if self.include_base else []) + (
+            [] if neck_rate is None else [int(i) for i in self._head_idx[:2]])
+        if not self.project_null_space:
+            slow = []
+        q_dot = command.copy()
+        if slow:
+            measured = np.zeros(self.weights.size)
+            if self.include_base:
+                measured[0] = yaw_rate
+            if neck_rate is not None:
+                measured[self._head_idx[:2]] = neck_rate
+            lo[slow] = hi[slow] = np.clip(measured[slow], lo[slow], hi[slow])
+            q_dot, damping, sigma_min, fast_saturated = resolve_rates(
                 J, self.weights, task_rate, null_rate, lo, hi, **solve)
-            q_dot[0] = base_rate
-            saturated[0] = base_saturated
+            q_dot[slow] = command[slow]
+            fast = np.ones(self.weights.size, dtype=bool)
+            fast[slow] = False
+            saturated[fast] = fast_saturated[fast]
+        base_rate = float(command[0]) if self.include_base else 0.0
+        holding = abs(base_rate) < self.base_min_rate and abs(yaw_rate) < self.base_min_rate
+        if holding:
+            # A base share too small to matter would only make the base creep a driver
+            # deadband at a time, each creep a jump in the images: the base holds.
+            base_rate = 0.0
+            self.commanded_heading = frame_heading
         if dt > 0.0:
             self.q_c = np.clip(self.q_c + q_dot[self._head_idx] * dt, self.model.lower,
                                self.model.upper)
@@ -448,8 +507,9 @@ class VirtualMechanismController:
         if self.include_base:
             # The base driver runs a time-optimal profile to a goal heading; a goal one stopping
             # distance beyond the commanded heading makes it cruise at the commanded rate.
-            base_goal = (self.commanded_heading - frame_heading
-                         + base_rate * abs(base_rate) / (2.0 * self.base_yaw_acceleration))
+            base_goal = 0.0 if holding else (
+                self.commanded_heading - frame_heading
+                + base_rate * abs(base_rate) / (2.0 * self.base_yaw_acceleration))
         return VmStep(head=self.q_c.copy(), base_yaw=base_goal,
                       q_dot=q_dot, tips=tips, error=error, lengths=self.lengths.copy(),
                       damping=damping / self._sigma_nominal,
@@ -501,11 +561,14 @@ class VirtualMechanismStrategy(GazeStrategy):
                       'A sin(2 pi f t)', unit='rad', min_value=0.0, max_value=0.5),
         ParameterSpec(_P + 'nod_frequency', 0.25, 'nod task: frequency f', unit='Hz',
                       min_value=0.0, max_value=2.0),
-        ParameterSpec(_P + 'base_follow_gain', 0.5, 'posture and joint_limits tasks: the '
+        ParameterSpec(_P + 'base_follow_gain', 1.0, 'posture and joint_limits tasks: the '
                       "base's posture is facing the target; its null-space rate is this gain "
-                      'times the target azimuth, so the head keeps its range free (0: the '
-                      'base moves only as its weight allows)', unit='1/s', min_value=0.0,
-                      max_value=10.0),
+                      'times the target azimuth beyond base_follow_deadzone, so the head keeps '
+                      'range to spare (0: the base moves only as its weight allows)',
+                      unit='1/s', min_value=0.0, max_value=10.0),
+        ParameterSpec(_P + 'base_follow_deadzone', 0.2617993877991494, 'Target azimuth the '
+                      'head covers without the base posture pulling the base (15 deg)',
+                      unit='rad', min_value=0.0, max_value=1.5),
         ParameterSpec(_P + 'project_null_space', True,
                       'Project the null-space rates with N; false adds them as they are, so '
                       'they disturb the fixation (comparison case of paper 001 section 3.3)'),
@@ -529,6 +592,9 @@ class VirtualMechanismStrategy(GazeStrategy):
                       'acceleration: the base goal leads the commanded heading by the stopping '
                       'distance of the commanded rate, so the time-optimal profile cruises at '
                       'that rate', unit='rad/s^2', min_value=0.1, max_value=20.0),
+        ParameterSpec(_P + 'base_min_rate', 0.01, 'Below this commanded and measured base '
+                      'yaw rate the base holds (zero goal) and the eyes take its share',
+                      unit='rad/s', min_value=0.0, max_value=1.0),
         ParameterSpec(_P + 'max_base_lead', 0.5, 'Largest base goal ahead of the measured '
                       'heading (anti-windup while the base accelerates)', unit='rad',
                       min_value=0.0, max_value=3.2),
@@ -563,12 +629,14 @@ class VirtualMechanismStrategy(GazeStrategy):
                 null_space=p['null_space'], null_gain=p['null_gain'], posture=p['posture'],
                 limit_margin=p['limit_margin'], nod_amplitude=p['nod_amplitude'],
                 nod_frequency=p['nod_frequency'], base_follow_gain=p['base_follow_gain'],
+                base_follow_deadzone=p['base_follow_deadzone'],
                 project_null_space=p['project_null_space'],
                 singular_threshold=p['singular_threshold'], max_damping=p['max_damping'],
                 min_length=p['min_length'], max_length=p['max_length'],
                 velocity_scale=p['velocity_scale'], max_base_rate=p['max_base_rate'],
                 max_base_lead=p['max_base_lead'],
                 base_yaw_acceleration=p['base_yaw_acceleration'],
+                base_min_rate=p['base_min_rate'],
                 resync_threshold=p['resync_threshold'])
         except ValueError as exc:
             raise ValueError(f'{_P}*: {exc}') from None
@@ -593,8 +661,13 @@ class VirtualMechanismStrategy(GazeStrategy):
             velocity = np.asarray(velocity, dtype=float)
             if velocity.shape != (3,) or not np.all(np.isfinite(velocity)):
                 velocity = None
+        head_velocity = base_state.head_velocity
+        if head_velocity is not None:
+            head_velocity = np.asarray(head_velocity, dtype=float)
+            if head_velocity.shape != (6,) or not np.all(np.isfinite(head_velocity)):
+                head_velocity = None
         step = self.controller.step(target_base, q_measured, dt, base_state.yaw_rate, velocity,
-                                    base_state.lead)
+                                    base_state.lead, head_velocity)
         moved = np.abs(step.head - before)
         step_size = self.control_model.step
         if self.controller.include_base and abs(step.base_yaw) > step_size[0]:
