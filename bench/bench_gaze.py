@@ -179,8 +179,73 @@ def section_hierarchy():
     return fig
 
 
+# -- section virtual_mechanism (paper 001) -------------------------------------------------
+
+
+def section_virtual_mechanism():
+    """Time per control cycle of the virtual_mechanism strategy (alone and in the controller)."""
+    model = HeadModel()
+    us = 1e6
+    fig = {}
+    strategy = make_strategy('virtual_mechanism', model, {})
+    # A target swinging +-35 deg round the robot (period 10 s) at 1.2-1.5 m, with its
+    # velocity: within reach of the head, past the dead zone of the base posture.
+    t = np.arange(900) / 30.0
+    az, r = 0.6 * np.sin(0.2 * math.pi * t), 1.35 + 0.15 * np.sin(0.5 * t)
+    swing = [np.array([r[k] * math.cos(az[k]), r[k] * math.sin(az[k]), 1.25])
+             for k in range(len(t))]
+    rates = np.gradient(np.array(swing), t, axis=0)
+    q = np.zeros(6)
+    strategy.reset(q)
+    times = []
+    for k, point in enumerate(swing):
+        state = BaseState(mode='track', head_velocity=(0.0,) * 6,
+                          target_velocity=tuple(rates[k]), lead=0.08)
+        start = time.perf_counter()
+        cmd = strategy.solve(point, q, state, 0.0 if k == 0 else 1.0 / 30.0, t[k])
+        times.append(time.perf_counter() - start)
+        q = cmd.head
+    fig['solve_median_us'] = statistics.median(times) * us
+    fig['solve_p95_us'] = float(np.percentile(times, 95)) * us
+
+    # The controller's cycle with this strategy: 4 joint states, then one point (as
+    # section_hierarchy measures it).
+    ctrl = GazeController(model, {'mode': 'track', 'strategy': 'virtual_mechanism',
+                                  'eye_policy': 'verge'})
+    q = np.zeros(6)
+    times = []
+    for k, point in enumerate(swing):
+        t = 1.0 + k / 30.0
+        for j in range(4):
+            js = {n: (float(v), 0.0) for n, v in zip(HEAD_JOINTS, q)}
+            js.update({n: (0.0, 0.0) for n in ALL_JOINTS[6:]})
+            ctrl.on_joint_state(t - (3 - j) / 120.0, js)
+        start = time.perf_counter()
+        out = ctrl.on_target(t, point, t + 0.03)
+        times.append(time.perf_counter() - start)
+        if out is not None and not isinstance(out, tuple) and out.head is not None:
+            q = out.head
+    fig['cycle_median_us'] = statistics.median(times) * us
+    fig['cycle_p95_us'] = float(np.percentile(times, 95)) * us
+    fig['load_average_1min'] = os.getloadavg()[0]
+    fig['cycle_ok'] = fig['cycle_median_us'] <= CYCLE_TARGET_US
+    return fig
+
+
+def _rows_virtual_mechanism(fig):
+    return [
+        ('strategy solve alone, median (wall)', f'{fig["solve_median_us"]:.0f} us', '', None),
+        ('strategy solve alone, p95 (wall)', f'{fig["solve_p95_us"]:.0f} us', '', None),
+        ('controller cycle, median (wall)', f'{fig["cycle_median_us"]:.0f} us',
+         f'<= {CYCLE_TARGET_US:g} us', fig['cycle_ok']),
+        (f'controller cycle, p95 (load average {fig["load_average_1min"]:.1f})',
+         f'{fig["cycle_p95_us"]:.0f} us', '', None),
+    ]
+
+
 #: (name, function) of every section; a strategy adds its own here.
-SECTIONS = [('hierarchy', section_hierarchy)]
+SECTIONS = [('hierarchy', section_hierarchy),
+            ('virtual_mechanism', section_virtual_mechanism)]
 
 
 def run():

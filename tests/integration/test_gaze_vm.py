@@ -207,7 +207,7 @@ def print_resources(name, s, sweep):
     names = ('base_yaw',) + HEAD_JOINTS
     cells = ', '.join(f'{n} {v:.1f}' for n, v in zip(names, travel))
     print(f'\n[{name}] orbit of {sweep:.0f} deg: travel (deg) {cells}; '
-          f'W-weighted travel {WEIGHTS @ travel:.1f} (W = {list(WEIGHTS)}); '
+          f'W-weighted travel {WEIGHTS @ travel:.1f} (W = {WEIGHTS.tolist()}); '
           f'error p95 {np.percentile(s.error(), 95):.2f} px, max {s.error().max():.2f} px')
 
 
@@ -284,6 +284,7 @@ def test_nod_in_the_null_space_keeps_the_target_centred(rig):
     rig.wait_sim(1.0)
 
 
+@pytest.mark.slow
 def test_orbit_keeps_the_target_in_both_images_and_turns_the_base_less(rig):
     sweep = 200.0
     t0 = rig.reset('orbit')

@@ -123,6 +123,10 @@ def weighted_pinv(J, weights, damping=0.0):
     padded with zeros when n < m.
     """
     J, w = _check_jacobian(J, weights)
+    return _weighted_pinv(J, w, damping)
+
+
+def _weighted_pinv(J, w, damping):
     root = 1.0 / np.sqrt(w)
     U, s, Vt = np.linalg.svd(J * root, full_matrices=False)
     if damping > 0.0:
@@ -178,10 +182,10 @@ def resolve_rates(J, weights, task_rate, null_rate, lower_rate, upper_rate, *,
     for _ in range(n):
         Jf = J[:, free]
         b = task_rate - J[:, ~free] @ q_dot[~free]
-        exact, sigma = weighted_pinv(Jf, w[free])
+        exact, sigma = _weighted_pinv(Jf, w[free], 0.0)
         sigma_min = float(sigma[-1])
         damping = damping_factor(sigma_min, sigma_threshold, max_damping)
-        J_pinv = weighted_pinv(Jf, w[free], damping)[0] if damping > 0.0 else exact
+        J_pinv = _weighted_pinv(Jf, w[free], damping)[0] if damping > 0.0 else exact
         rates = J_pinv @ b
         if project:
             rates = rates + null_rate[free] - exact @ (Jf @ null_rate[free])
