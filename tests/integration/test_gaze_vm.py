@@ -135,11 +135,15 @@ class Rig:
         assert not dead, f'processes died: {dead}'
         return self.now()
 
-    def set_params(self, node, **values):
-        """Set parameters of a node in one request (``a__b`` names ``a.b``)."""
+    def try_params(self, node, **values):
+        """Set parameters of a node in one request (``a__b`` names ``a.b``); the results."""
         req = SetParameters.Request(parameters=[
             parameter(k.replace('__', '.'), v) for k, v in values.items()])
-        results = self.probe.call(self.param_clients[node], req).results
+        return self.probe.call(self.param_clients[node], req).results
+
+    def set_params(self, node, **values):
+        """Set parameters of a node in one request; they must be accepted."""
+        results = self.try_params(node, **values)
         assert all(r.successful for r in results), [r.reason for r in results]
 
     def restart_perception(self, **params):
@@ -282,6 +286,24 @@ def test_nod_in_the_null_space_keeps_the_target_centred(rig):
     assert p95_n <= 2.0, p95_n
     assert p95_free >= 5.0 * p95_n, (p95_free, p95_n)
     rig.wait_sim(1.0)
+
+
+@pytest.mark.parametrize('name,value', [
+    ('virtual_mechanism__weights', [1.0] * 8),
+    ('virtual_mechanism__weights', [10.0, 0.5, 0.5, 0.05, 0.0, 1e-5, 0.05, 0.05, 1e-5]),
+    ('virtual_mechanism__null_space', 'dance'),
+    ('virtual_mechanism__joint_offsets', [0.0] * 5),
+    ('virtual_mechanism__gain', -1.0),
+])
+def test_bad_parameter_is_refused_and_tracking_goes_on(rig, name, value):
+    results = rig.try_params('gaze_controller', **{name: value})
+    assert not results[0].successful
+    assert name.split('__')[1] in results[0].reason, results[0].reason
+    t1 = rig.wait_sim(0.5)
+    status = rig.status_values(t1 - 0.3)
+    assert status and all(v['strategy'] == 'virtual_mechanism' and 'vm_damping' in v
+                          for v in status)
+    assert rig.samples(t1 - 0.3, t1).error().max() <= 1.0
 
 
 @pytest.mark.slow
