@@ -61,7 +61,8 @@ def parse_args(argv=None):
     p.add_argument('--restart', action='store_true',
                    help='restart a node that dies instead of stopping the demo')
     p.add_argument('--domain-id', type=int, default=None, metavar='N',
-                   help='ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID or 0)')
+                   help='ROS_DOMAIN_ID (default: $DEMO_DOMAIN_ID or 73, a domain of the '
+                        "demo's own, so that it does not meet other ROS graphs)")
     p.add_argument('--ready-timeout', type=float, default=60.0, metavar='S',
                    help='wall seconds to wait for the nodes to connect (default 60)')
     p.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
@@ -266,7 +267,7 @@ def main(argv=None):
         return 2
     out.mkdir(parents=True, exist_ok=True)
     domain = args.domain_id if args.domain_id is not None else int(
-        os.environ.get('ROS_DOMAIN_ID', '0'))
+        os.environ.get('DEMO_DOMAIN_ID', '73'))
 
     # Imports that need the sourced workspace (rclpy, the message packages, head_kinematics).
     from std_srvs.srv import Trigger
