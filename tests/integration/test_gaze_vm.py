@@ -84,6 +84,12 @@ class Samples:
         """Per sample, the larger distance (px) of the two cameras' target from the centre."""
         return np.linalg.norm(self.uv - CENTRE, axis=2).max(axis=1)
 
+    def symmetric_error(self):
+        """Per sample, the larger of |du_l + du_r| / 2 and |dv_l + dv_r| / 2 (px): the error
+        of the hierarchy's symmetric eye pose, which keeps the target off-centre on purpose."""
+        offsets = self.uv - CENTRE
+        return np.abs(offsets.sum(axis=1) / 2.0).max(axis=1)
+
     def travel(self):
         """Summed absolute motion (rad) of base yaw and the six head joints."""
         joints = np.column_stack([self.yaw, self.q])
@@ -205,14 +211,14 @@ def rig():
     assert codes == [0, 0, 0, 0], f'exit codes {codes}'
 
 
-def print_resources(name, s, sweep):
+def print_resources(name, s, sweep, error):
     """Print joint travel (deg) per joint and weighted by W (the resource the weights price)."""
     travel = np.degrees(s.travel())
     names = ('base_yaw',) + HEAD_JOINTS
     cells = ', '.join(f'{n} {v:.1f}' for n, v in zip(names, travel))
     print(f'\n[{name}] orbit of {sweep:.0f} deg: travel (deg) {cells}; '
           f'W-weighted travel {WEIGHTS @ travel:.1f} (W = {WEIGHTS.tolist()}); '
-          f'error p95 {np.percentile(s.error(), 95):.2f} px, max {s.error().max():.2f} px')
+          f'error p95 {np.percentile(error, 95):.2f} px, max {error.max():.2f} px')
 
 
 # -- cases -----------------------------------------------------------------------------------
@@ -313,7 +319,7 @@ def test_orbit_keeps_the_target_in_both_images_and_turns_the_base_less(rig):
     # Lead-in (2 s) plus the sweep at 10 deg/s and one second more.
     t1 = rig.wait_sim(23.0)
     s = rig.samples(t0 + 0.5, t1)
-    print_resources('virtual_mechanism', s, sweep)
+    print_resources('virtual_mechanism', s, sweep, s.error())
     for side in (0, 1):
         u, v = s.uv[:, side, 0], s.uv[:, side, 1]
         assert np.all((u >= 0) & (u <= WIDTH - 1) & (v >= 0) & (v <= HEIGHT - 1)), \
@@ -329,7 +335,8 @@ def test_orbit_keeps_the_target_in_both_images_and_turns_the_base_less(rig):
         try:
             t0 = rig.reset('orbit')
             t1 = rig.wait_sim(23.0)
-            print_resources('hierarchy', rig.samples(t0 + 0.5, t1), sweep)
+            h = rig.samples(t0 + 0.5, t1)
+            print_resources('hierarchy (symmetric eye pose)', h, sweep, h.symmetric_error())
         finally:
             rig.set_params('gaze_controller', strategy='virtual_mechanism')
 
