@@ -16,19 +16,25 @@ with ``W`` diagonal (large for costly joints, so they move less: the weighted jo
 
 Design decisions:
 
-* Frame: everything is expressed in base_link at the target's stamp, so the base yaw joint is 0
-  there and its Jacobian column is ``z x x_vm`` (the neck axis is base_link's z axis).
-* Integration: the head joints and the virtual lengths integrate into an internal command
-  ``q_c`` (the stepper position targets), and the kinematics are evaluated at ``q_c``: the
-  steppers reach their targets within a step, while feeding back the measured joints would
-  close the loop around the perception and stepper latency. ``q_c`` is kept within
-  ``resync_threshold`` of the measured joints so a blocked joint cannot wind it up. The base is
-  not under position control here: its yaw enters the kinematics as measured (0), and the
-  commanded yaw rate integrates into the lead of the commanded heading over the measured one,
-  bounded by ``max_base_lead``. The base goal (``base_driver/goal`` semantics) is that lead plus
-  the stopping distance of the commanded rate at ``base_yaw_acceleration``: the base driver's
-  time-optimal profile to a goal then cruises at the commanded rate instead of stopping at each
-  small goal and starting again.
+* Frame: everything is expressed in base_link at the instant the commands act (the controller
+  predicts the target and the base there), so the base yaw joint is 0 and its Jacobian column
+  is ``z x x_vm`` (the neck axis is base_link's z axis).
+* Integration: the eyes, the neck and the virtual lengths integrate into an internal command
+  ``q_c`` (the stepper position targets). The kinematics use ``q_c`` for the eyes, which reach
+  their commands within a cycle, but the neck where its measured position and velocity put it
+  (its steppers lag their commands on a slow acceleration ramp). ``q_c`` is kept within
+  ``resync_threshold`` of the measured joints so a blocked joint cannot wind it up.
+* Two solves per cycle: the weighted solution commands the slow joints (base, neck); the eyes
+  and the virtual lengths are then solved again with the slow joints fixed at their measured
+  rates, so the eyes absorb the lag and the jerks of the base and the neck at once instead of
+  through K_p (the fixation is the task, whatever the slow joints really do).
+* Base: not under position control here. The commanded yaw rate integrates into a commanded
+  heading that leads the measured one by at most ``max_base_lead``; the base goal
+  (``base_driver/goal`` semantics) is that lead plus the stopping distance of the commanded
+  rate at ``base_yaw_acceleration``, so the base driver's time-optimal profile cruises at the
+  commanded rate instead of stopping at each small goal. Below ``base_min_rate`` the base holds
+  (zero goal) and the eyes take its share: creeping a driver deadband at a time would jerk the
+  images.
 * Bounds: each joint's rate is bounded by its speed limit and by what keeps it inside its range
   over one cycle. A joint that would leave its bounds is fixed at the bound and the rest are
   solved again (saturation in the null space), so fixation survives a saturated joint whenever
@@ -38,12 +44,11 @@ Design decisions:
   ``J W^-1/2`` falls below ``singular_threshold`` times its value at the nominal pose (home, a
   target 1.5 m ahead); ``lambda_max = max_damping`` times that nominal value. The null-space
   projector is always the exact (undamped, rank-truncated) one.
-* Target: the controller around the strategy predicts the target to the instant the commands
-  act (``actuation_lead``) and estimates its velocity ``r_dot`` by a least-squares line over
-  the last ``velocity_window`` s of points, in odometry (the base's own turn removed; see
-  :class:`~gaze_controller.controller.TargetPredictor`); the strategy takes both from there.
-  For a target moving at constant velocity the fit is exact, so the feedforward leaves no
-  steady lag.
+* Target velocity: the controller around the strategy estimates ``r_dot`` by a least-squares
+  line over the last ``velocity_window`` s of target points, in odometry (the base's own turn
+  removed; :class:`~gaze_controller.controller.TargetPredictor`), and passes it in
+  ``BaseState.target_velocity``. For a target moving at constant velocity the fit is exact, so
+  the feedforward leaves no steady lag.
 * Timing: a command sent now must be the pose for the target it was given. With the
   feedforward integrated over the cycle, the internal state would run one cycle ahead, so the
   error term uses the target one cycle back along its velocity relative to the turning base:
@@ -52,11 +57,14 @@ Design decisions:
   base's posture is facing the target, ``q_dot_n = K_b * azimuth`` beyond a dead zone the
   head covers alone: a heavy base moved only through its weight would leave the eyes and the
   neck at their limits on a target that keeps going round, with no range left to absorb the
-  base's lag),
-  ``joint_limits`` (the same pull, but only inside a ``limit_margin`` zone at each end of a
-  range), ``nod`` (paper 001 section 3.3: the neck tilt tracks ``A sin(2 pi f t)``, with its
-  velocity as feedforward; the other joints get 0) and ``none``. ``project_null_space = False``
-  adds ``q_dot_n`` without the projector (paper 001's "no redundancy exploitation" case).
+  base's lag), ``joint_limits`` (the same, but the head joints are pushed only inside a
+  ``limit_margin`` zone at each end of their ranges) and ``none``. ``nod`` (paper 001 section
+  3.3, eq. 13) makes the neck tilt track ``A sin(2 pi f t)`` with its velocity as feedforward;
+  it is solved as a prescribed joint rate with priority below fixation (the null-space motion
+  that gives the tilt exactly that rate), because the projector alone would shrink the nod:
+  the heavier neck tilt is partly undone by itself. ``project_null_space = False`` adds the
+  secondary rates unprojected and leaves the neck's motion a disturbance (paper 001's "no
+  redundancy exploitation" case).
 """
 
 from dataclasses import dataclass
@@ -293,6 +301,11 @@ class VirtualMechanismController:
         q_0 (6,) for ``posture`` (rad, HEAD_JOINTS order).
     project_null_space : bool
         False adds the null-space rates without the projector.
+
+    The other keyword arguments are the parameters of the same name (without the
+    ``virtual_mechanism.`` prefix) in :attr:`VirtualMechanismStrategy.PARAMETERS`, with the
+    same units and meaning; ``max_length_rate`` (m/s) bounds the virtual links' rate and
+    ``max_dt`` (s) the cycle time integrated after a gap.
     """
 
     def __init__(self, model, *, include_base=True, weights=DEFAULT_WEIGHTS, gain=5.0,
