@@ -18,6 +18,7 @@ from gaze_controller.virtual_mechanism import (damping_factor, DEFAULT_WEIGHTS,
                                                VirtualMechanismController,
                                                VirtualMechanismStrategy, vm_joint_names,
                                                weighted_pinv)
+from head_kinematics.description import HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
 
 RATE = 30.0
@@ -160,7 +161,21 @@ def test_a_joint_at_its_bound_is_fixed_and_the_others_keep_the_task(model):
     assert np.abs(J @ q_dot - task).max() < 1e-9
 
 
-# -- null-space tasks and the target track ------------------------------------------------------
+def test_a_prescribed_joint_rate_is_met_exactly_and_the_task_kept(model):
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        q, lengths = random_configuration(model, rng)
+        J = model.vm_jacobian(q, lengths)
+        task = rng.normal(size=6)
+        wide = np.full(9, 1e3)
+        tilt = vm_joint_names(True).index('neck_tilt')
+        q_dot, *_ = resolve_rates(J, DEFAULT_WEIGHTS, task, np.zeros(9), -wide, wide,
+                                  prescribed={tilt: 0.3})
+        assert q_dot[tilt] == pytest.approx(0.3, abs=1e-9)
+        assert np.abs(J @ q_dot - task).max() < 1e-9
+
+
+# -- null-space tasks ---------------------------------------------------------------------------
 
 
 def test_joint_limit_task_pushes_only_inside_the_end_zones():
@@ -227,6 +242,19 @@ def test_orbit_shares_the_turn_between_base_head_and_eyes(model):
     assert np.all((run['q'] > model.lower + margin) & (run['q'] < model.upper - margin))
 
 
+def test_joint_limit_task_moves_an_eye_out_of_its_end_zone_and_keeps_the_fixation(model):
+    azimuth = 40.0 * DEG
+    target = np.array([1.5 * np.cos(azimuth), 1.5 * np.sin(azimuth), 1.25])
+    options = dict(include_base=False, weights=DEFAULT_WEIGHTS[1:], null_gain=2.0)
+    free = simulate(model, lambda t: target, 6.0, null_space='none', **options)
+    pushed = simulate(model, lambda t: target, 6.0, null_space='joint_limits', **options)
+    right_pan = HEAD_JOINTS.index('right_eye_pan')
+    zone = model.upper[right_pan] - 0.2 * (model.upper[right_pan] - model.lower[right_pan])
+    assert free['q'][-1, right_pan] > zone + 5.0 * DEG      # deep in the end zone
+    assert pushed['q'][-1, right_pan] < free['q'][-1, right_pan] - 4.0 * DEG
+    assert pushed['error'][-1] < 0.5 and free['error'][-1] < 0.5
+
+
 def test_nod_in_the_null_space_keeps_the_fixation(model):
     target = np.array([1.5, 0.2, 1.25])
     amp, freq = 0.1, 0.25
@@ -245,7 +273,7 @@ def test_nod_in_the_null_space_keeps_the_fixation(model):
     assert without_n > 5.0 * with_n
 
 
-def test_same_wrong_model_in_control_and_the_kinematics_still_fixates_in_simulation(model):
+def test_a_wrong_control_model_alone_misses_the_target(model):
     # Perception is perfect here, so a wrong control model alone misses: the miss is what the
     # same error in perception cancels (tested at topic level with the real perception).
     offsets = np.array([2.0, -2.0, 1.5, 1.0, -1.0, 1.5]) * DEG
