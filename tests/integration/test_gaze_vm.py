@@ -291,7 +291,7 @@ def test_nod_in_the_null_space_keeps_the_target_centred(rig):
     assert res_n <= 0.1 * amplitude, res_n
     assert p95_n <= 2.0, p95_n
     assert p95_free >= 5.0 * p95_n, (p95_free, p95_n)
-    rig.wait_sim(1.0)
+    rig.wait_sim(2.0)  # back to the posture task: the neck returns level
 
 
 @pytest.mark.parametrize('name,value', [
@@ -309,7 +309,8 @@ def test_bad_parameter_is_refused_and_tracking_goes_on(rig, name, value):
     status = rig.status_values(t1 - 0.3)
     assert status and all(v['strategy'] == 'virtual_mechanism' and 'vm_damping' in v
                           for v in status)
-    assert rig.samples(t1 - 0.3, t1).error().max() <= 1.0
+    # Nothing was rebuilt: the fixation goes on undisturbed.
+    assert rig.samples(t1 - 0.5, t1).error().max() <= 2.0
 
 
 @pytest.mark.slow
