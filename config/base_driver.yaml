@@ -2,7 +2,8 @@
 # Wheel geometry and servo limits come from config/robot.yaml (never repeated here); the speed
 # and acceleration limits below must fit them (the node refuses to start otherwise).
 # max_linear_velocity and stop_deceleration default to what the wheels allow (0.9975 m/s and
-# 1.5 m/s^2 at the rim on the reference robot); set them here only to go below that.
+# 3.75 m/s^2 at the rim on the reference robot: a stop from 0.5 m/s takes 0.13 s, 3.3 cm);
+# set them here only to go below that.
 base_driver:
   ros__parameters:
     use_sim_time: true

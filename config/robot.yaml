@@ -12,7 +12,13 @@ base:
   wheel_separation: 0.40        # D_r, m, between the wheel contact points
   wheel_diameter: 0.15          # d_w, m
   wheel_max_velocity: 13.3      # rad/s (1.0 m/s at the rim)
-  wheel_max_acceleration: 20.0  # rad/s^2 (1.5 m/s^2 at the rim), servo ramp
+  # Wheel servo ramp: 50 rad/s^2 (3.75 m/s^2 at the rim), a little below what the tyres can
+  # transmit. Braking, the front caster takes the pitching moment and the wheels unload: with
+  # mu = 1.2 (sim tyre on floor), the centre of mass h = 0.313 m up (25.7 kg) and the casters
+  # c = 0.20 m from the axle they skid above mu g / (1 + mu h / c) = 4.09 m/s^2, ~4.0 with
+  # the head tilted down (the simulated base skids at 53.3 rad/s^2 then); the base would tip
+  # over a caster only at g c / h = 6.3 m/s^2.
+  wheel_max_acceleration: 50.0  # rad/s^2
   max_linear_velocity: 1.0      # m/s
   body_size: [0.50, 0.36, 0.20]  # m, box of the chassis (x, y, z)
   body_height: 0.10             # m, bottom of the chassis above the floor

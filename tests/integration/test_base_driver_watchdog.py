@@ -157,9 +157,14 @@ def test_odometry_is_published_from_the_joint_states(rig):
     assert stamp_to_sec(msg.header.stamp) > 0.0
 
 
+# More turn acceleration than the wheels' ramp allows (rim ramp / half the wheel separation).
+TOO_MUCH_YAW_ACCELERATION = 1.5 * BASE.wheel_max_acceleration * BASE.wheel_diameter / \
+    BASE.wheel_separation
+
+
 @pytest.mark.parametrize('name, value', [('max_linear_velocity', 3.0),
                                          ('cmd_vel_timeout', -1.0),
-                                         ('yaw_acceleration', 7.0)])
+                                         ('yaw_acceleration', TOO_MUCH_YAW_ACCELERATION)])
 def test_bad_parameter_is_refused_at_start(name, value):
     proc = NodeProcess('base_driver', 'base_driver', new_domain_id(), params={name: value})
     try:

@@ -175,6 +175,42 @@ def test_wheel_servo_respects_the_speed_limit(world):
     world.reset()
 
 
+
+def test_the_base_accelerates_and_brakes_at_the_servo_ramp_without_skidding(world):
+    # robot.yaml puts the wheel ramp below the tyres' traction limit. The worst case: the head
+    # tilted fully down (centre of mass forward), braking forward and backward.
+    base = DESC.base
+    r = base.wheel_radius
+    world.reset()
+    world.set_head_joint_positions([0.0, DESC.joint('neck_tilt').upper,
+                                    0.0, DESC.joint('left_eye_tilt').upper,
+                                    0.0, DESC.joint('right_eye_tilt').upper])
+    try:
+        for turns in (20.0, -20.0):      # 1.5 m ahead, then back
+            x0 = world.robot_pose()[0][0]
+            world.set_wheel_targets(*(world.joint_positions()[6:] + turns))
+            t, x, rim = [], [], []
+            for _ in range(int(2.2 / world.dt)):
+                world.step()
+                t.append(world.time)
+                x.append(world.robot_pose()[0][0])
+                rim.append(world.joint_velocities()[6:].mean() * r)
+            t, x, rim = np.array(t), np.array(x), np.array(rim)
+            v = np.gradient(x, t)
+            # The wheels roll, they do not skid: the base moves at the rims' speed and ends
+            # where the wheel turns put it.
+            assert np.abs(v - rim).max() < 0.02
+            assert x[-1] - x0 == pytest.approx(turns * r, abs=0.005)
+            # From top speed to rest at the servo's ramp.
+            top = np.abs(v).max()
+            assert top == pytest.approx(base.wheel_max_velocity * r, rel=0.01)
+            after = t > t[np.flatnonzero(np.abs(v) > 0.98 * top).max()]
+            braking = after & (np.abs(v) < 0.9 * top) & (np.abs(v) > 0.2 * top)
+            deceleration = abs(np.polyfit(t[braking], v[braking], 1)[0])
+            assert deceleration == pytest.approx(base.wheel_max_acceleration * r, rel=0.03)
+    finally:
+        world.reset()
+
 def test_bad_arguments_raise(world):
     with pytest.raises(ValueError, match='q6'):
         world.set_head_joint_positions([0.0] * 5)

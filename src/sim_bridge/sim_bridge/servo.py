@@ -4,6 +4,15 @@ The servo drives each wheel toward its absolute position target with a trapezoid
 at most ``max_velocity`` (rad/s), velocity changes of at most ``max_acceleration`` (rad/s^2),
 braking early enough to stop on the target, and a proportional tail for the last few
 milliradians so it settles without chatter.
+
+Following a stream of set-points it chases the newest one, so it trails a moving set-point by
+v^2 / (2 a) (0.44 rad or 67 ms at 6.7 rad/s, a = 50 rad/s^2) and reaches the last set-point of
+a braking stream about v / (2 a) after the stream does; it never runs past where the stream
+stops. Following closer would need the stream's velocity as feed-forward, and the set-points
+arrive here as positions only. Estimating it from their arrival times does not work: a driver
+ticking on simulated time sends them unevenly (16.7 and 25 ms apart at 50 Hz on a 120 Hz
+clock), the estimates jump by tens of percent, and a servo following them runs centimetres
+past a stop and comes back.
 """
 
 import math
