@@ -176,6 +176,62 @@ def test_cmd_vel_runs_then_stops_after_the_timeout():
     assert rig.core.mode == IDLE
 
 
+
+@pytest.mark.parametrize('age', [None, 0.2], ids=['Twist', 'TwistStamped 0.2 s old'])
+def test_cmd_vel_timeout_counts_from_arrival_or_stamp(age):
+    # The silence counts from when a Twist arrived (node clock) or from a TwistStamped's
+    # stamp; braking begins on the first control tick after it is over, not a tick later.
+    rig = Rig()
+    stamps = []
+
+    def command(r):
+        if r.t < 101.2:
+            stamp = None if age is None else r.t - age
+            stamps.append(r.t if age is None else stamp)
+            assert r.core.on_cmd_vel(r.t, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0), stamp)[0]
+
+    rig.run(1.1, every_tick=command)
+    rig.run(1.0)
+    c = np.array(rig.commands)
+    silence = stamps[-1] + SETTINGS.cmd_vel_timeout
+    held = c[(c[:, 0] > stamps[-1]) & (c[:, 0] <= silence + 1e-9), 3]
+    assert len(held) >= 5 and np.allclose(held, 0.5)
+    braking = c[(c[:, 0] > stamps[-1]) & (c[:, 3] < 0.5 - 1e-9), 0]
+    assert silence < braking.min() <= silence + TICK + 1e-9
+
+
+def test_published_set_points_are_the_motion_one_command_period_ahead():
+    # Each tick publishes where the wheels are to be a command period later (time_from_start),
+    # foreseeing a cmd_vel timeout that falls in it: it is what the next tick commands, through
+    # the ramp up, the timeout and the stop (only a command that comes meanwhile, as the first
+    # one, cannot be foreseen).
+    rig = Rig()
+    start = rig.t
+    commanded = {}
+    tick = rig.core.tick
+
+    def recorded_tick(now):
+        out = tick(now)
+        commanded[round(now, 6)] = rig.core.setpoints
+        return out
+
+    rig.core.tick = recorded_tick
+
+    def command(r):
+        if r.t < 100.9:
+            # Stamped between two ticks, so the timeout falls between two as well.
+            assert r.core.on_cmd_vel(r.t, (0.4, 0.0, 0.0), (0.0, 0.0, 0.5), r.t - 0.007)[0]
+
+    rig.run(1.6, every_tick=command)
+    published = {round(c[0], 6): c[1:3] for c in rig.commands}
+    pairs = [(published[t], commanded[round(t + SETTINGS.command_period, 6)])
+             for t in sorted(published)
+             if t > start + TICK and round(t + SETTINGS.command_period, 6) in commanded]
+    assert len(pairs) > 60
+    assert max(abs(c[i] - p[i]) for p, c in pairs for i in (0, 1)) < 1e-9
+    # It moved and stopped: the check compared motion, not a base at rest.
+    assert np.ptp([p[0] for p, _ in pairs]) > 1.0
+
 def test_newest_source_wins():
     rig = Rig()
     rig.goal(math.pi, 0.0)

@@ -65,6 +65,7 @@ class BaseDriverNode(Node):
             raise ParameterValueError(f'motion limits: {exc}') from None
         settings = DriverSettings(
             base_frame=self.base_frame,
+            command_period=1.0 / rate,
             cmd_vel_timeout=param('cmd_vel_timeout', 0.5,
                                   'Silence on cmd_vel after which the base stops', unit='s',
                                   min_value=0.01, max_value=10.0),

@@ -39,8 +39,15 @@ Goal semantics (``base_driver/goal``, geometry_msgs/PoseStamped)
   there is no fresh ``joint_states``.
 
 cmd_vel: the newest source wins. A valid cmd_vel cancels a goal and the base ramps to the
-commanded twist within the acceleration limits; a goal cancels velocity mode. After
-``cmd_vel_timeout`` without a command the base stops at ``stop_deceleration``.
+commanded twist within the acceleration limits; a goal cancels velocity mode. The command holds
+for ``cmd_vel_timeout`` after the last one arrived (or after its stamp, for TwistStamped); from
+that instant the base brakes at ``stop_deceleration``.
+
+Set-points: each tick's set-points are where the commanded motion puts the wheels one
+``command_period`` later (the trajectory point's ``time_from_start``), with the wheel rates of
+that instant, so a servo that reaches each point by its time follows the motion without a
+period's delay. What happens within that period is foreseen as far as it is known: the motion
+of the current mode, and a cmd_vel timeout falling in it.
 
 Watchdog: when the newest ``joint_states`` stamp is older than ``joint_state_timeout`` the
 set-points brake to rest and hold, goals and cmd_vel are refused until readings are fresh.
@@ -103,12 +110,15 @@ class DriverSettings:
     #: Longest gap (s) between control ticks integrated at once (a stalled process must not
     #: make the set-points leap).
     max_tick: float = 0.1
+    #: How far ahead (s) the published set-points are: the control period.
+    command_period: float = 0.02
 
 
 @dataclass
 class TickOutput:
-    """What one control tick commands: absolute wheel set-points (rad), wheel rates (rad/s),
-    and ``events``: ``(level, text)`` pairs worth logging (level 'info' or 'warn')."""
+    """What one control tick commands: absolute wheel set-points (rad) and wheel rates (rad/s)
+    for ``command_period`` after the tick, and ``events``: ``(level, text)`` pairs worth
+    logging (level 'info' or 'warn')."""
 
     setpoints: tuple
     rates: tuple
@@ -364,17 +374,55 @@ class BaseDriverCore:
         elif self.stale and not stale:
             events.append(('info', 'joint_states fresh again'))
         self.stale = stale
-        if self.mode == VELOCITY and now - self.last_cmd_time > self.settings.cmd_vel_timeout:
+        if self.mode == VELOCITY and now > self._cmd_vel_deadline():
             events.append(('info', f'no cmd_vel for {self.settings.cmd_vel_timeout} s: stopping'))
+            # The command held until its timeout, within this tick: brake from there on.
+            held = min(max(self._cmd_vel_deadline() - (now - dt), 0.0), dt)
+            self._apply(velocity_step(self.linear, self.angular, *self.velocity_target,
+                                      self.limits, held))
             self._cancel(STOP)
+            dt -= held
         step = self._step(now, dt)
         self._apply(step)
         if step.done and self.mode in (GOAL, STOP):
             self._cancel(IDLE)
         if self.mode == IDLE and not stale:
             self._align_reference()
-        return TickOutput(self.setpoints, self.drive.wheel_rates(self.linear, self.angular),
-                          events)
+        setpoints, rates = self._ahead(now)
+        return TickOutput(setpoints, rates, events)
+
+    def _cmd_vel_deadline(self):
+        return self.last_cmd_time + self.settings.cmd_vel_timeout
+
+    def _ahead(self, now):
+        # Where the motion of the current mode puts the wheels one command period on, and their
+        # rates then; a cmd_vel timeout due meanwhile brakes from its instant.
+        period = self.settings.command_period
+        linear, angular = self.linear, self.angular
+        ds = dtheta = 0.0
+        if self.mode == VELOCITY:
+            held = min(max(self._cmd_vel_deadline() - now, 0.0), period)
+            step = velocity_step(linear, angular, *self.velocity_target, self.limits, held)
+            ds, dtheta, linear, angular = step.ds, step.dtheta, step.linear, step.angular
+            if held < period:
+                step = stop_step(linear, angular, self.drive, self.limits.stop_deceleration,
+                                 period - held)
+                ds, dtheta = ds + step.ds, dtheta + step.dtheta
+                linear, angular = step.linear, step.angular
+        elif self.mode == STOP:
+            step = stop_step(linear, angular, self.drive, self.limits.stop_deceleration, period)
+            ds, dtheta, linear, angular = step.ds, step.dtheta, step.linear, step.angular
+        elif self.mode == GOAL:
+            heading, gx, gy = self.target
+            x, y, theta = self.reference
+            along = (gx - x) * math.cos(heading) + (gy - y) * math.sin(heading)
+            rate = self.tracking[0] if self.tracking is not None else 0.0
+            step = rotate_then_drive_step(heading - theta, along, linear, angular, self.limits,
+                                          period, heading_rate=rate)
+            ds, dtheta, linear, angular = step.ds, step.dtheta, step.linear, step.angular
+        dl, dr = self.drive.wheel_increments(ds, dtheta)
+        return ((self.setpoints[0] + dl, self.setpoints[1] + dr),
+                self.drive.wheel_rates(linear, angular))
 
     def _step(self, now, dt):
         if self.mode == GOAL:
