@@ -10,7 +10,7 @@ import math
 import time
 
 from geometry_msgs.msg import PoseStamped, Twist
-from head_kinematics.description import ALL_JOINTS, load_description
+from head_kinematics.description import ALL_JOINTS, load_description, WHEEL_JOINTS
 from head_kinematics.ros_utils import sec_to_stamp, stamp_to_sec
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -33,12 +33,18 @@ STOP_DECELERATION = PARAMS.get('stop_deceleration',
                                BASE.wheel_max_acceleration * 0.5 * BASE.wheel_diameter)
 MAX_GOAL_DISTANCE = PARAMS.get('max_goal_distance', 5.0)
 STREAM_TIMEOUT = PARAMS.get('goal_stream_timeout', 0.3)
+COMMAND_RATE = PARAMS.get('command_rate', 50.0)
 YAW_ACCELERATION = PARAMS.get('yaw_acceleration', 2.5)
 # "Still": the base moved less than this in 0.3 s (a tenth of the 1 cm / 1 deg the goal
 # checks ask for; what the driver commands is checked exactly, on the set-points). The
 # simulated chassis can creep by up to ~1 mm/s on held wheels at some headings.
 STILL_M = 1e-3
 STILL_RAD = math.radians(0.05)
+# s: two steps of the simulated clock (120 Hz; the probe and base_driver each see it one step
+# late at worst) and up to 30 ms of message delivery between the processes on a loaded machine.
+DELIVERY = 0.05
+# m: more than this between where the base went and what its wheels rolled is a skid.
+SKID_M = 2e-3
 
 
 def relative(a, b):
@@ -57,6 +63,7 @@ class Rig:
         self.truth = p.recorder(PoseStamped, 'sim/robot_pose')
         self.odom = p.recorder(Odometry, 'odom')
         self.commands = p.recorder(JointTrajectory, 'wheel_controller/joint_trajectory')
+        self.joints = p.recorder(JointState, 'joint_states', keep=3000)
         self.clock = p.recorder(Clock, 'clock', keep=10)
         self.goal_pub = p.publisher(PoseStamped, 'base_driver/goal')
         self.cmd_pub = p.publisher(Twist, 'cmd_vel')
@@ -347,7 +354,17 @@ def test_odometry_follows_the_ground_truth_over_5m_with_turns(rig):
 
 
 def test_cmd_vel_then_silence_stops_the_robot(rig):
+    """cmd_vel at 0.5 m/s, then silence: the base holds the speed for cmd_vel_timeout, brakes on
+    its wheels and is at rest (ground truth) within what each stage of the stop takes.
+
+    Asked for is rest within 0.6 s of the last cmd_vel. With cmd_vel_timeout = 0.5 s that needs
+    0.5 m/s braked within 0.1 s, 5 m/s^2; this robot's wheels skid above ~4 m/s^2 (see
+    base.wheel_max_acceleration in config/robot.yaml), so at its wheel ramp it cannot be at rest
+    before timeout + speed / ramp (0.63 s), however fast the rest of the chain. The bound below
+    adds what the chain takes and the test prints what it measured.
+    """
     speed = 0.5
+    rim_acceleration = BASE.wheel_max_acceleration * 0.5 * BASE.wheel_diameter
     rig.wait_still()
     msg = Twist()
     msg.linear.x = speed
@@ -357,24 +374,43 @@ def test_cmd_vel_then_silence_stops_the_robot(rig):
         last = stamp_to_sec(rig.clock.last().clock)
         time.sleep(0.05)
     rig.wait_sim(2.0)
-    poses = [m for m in rig.truth.snapshot()[-1500:]]
+    poses = rig.truth.snapshot()[-1500:]
     t = np.array([stamp_to_sec(m.header.stamp) for m in poses])
     xy = np.array([(m.pose.position.x, m.pose.position.y) for m in poses])
     v = np.hypot(*np.gradient(xy, t, axis=0).T)
     assert np.interp(last, t, v) == pytest.approx(speed, abs=0.02)   # it did run at 0.5 m/s
     # Not before the timeout: the command holds for cmd_vel_timeout of silence.
     assert np.interp(last + 0.8 * CMD_VEL_TIMEOUT, t, v) == pytest.approx(speed, abs=0.02)
-    # Then it brakes at stop_deceleration; the wheel servo needs up to speed / its own
-    # acceleration limit more to take up its tracking lag.
-    rim_acceleration = BASE.wheel_max_acceleration * 0.5 * BASE.wheel_diameter
-    bound = CMD_VEL_TIMEOUT + speed / STOP_DECELERATION + speed / rim_acceleration + 0.05
+    # The stop: noticed on the next control tick, braked at stop_deceleration; the wheel servo
+    # trails its set-points by speed^2 / (2 ramp) and so reaches the last one speed / (2 ramp)
+    # later; clock steps and message delivery between the processes.
+    bound = (CMD_VEL_TIMEOUT + 1.0 / COMMAND_RATE + speed / STOP_DECELERATION +
+             speed / (2.0 * rim_acceleration) + DELIVERY)
     moving = t[(t > last) & (v > 0.01)]
     stopped_at = moving.max() - last
-    print(f'cmd_vel {speed} m/s: at rest {stopped_at:.3f} s after the last command '
-          f'(bound {bound:.3f} s)')
+    print(f'cmd_vel {speed} m/s: at rest {stopped_at:.3f} s after the last command (bound '
+          f'{bound:.3f} s; at the wheel ramp no sooner than '
+          f'{CMD_VEL_TIMEOUT + speed / rim_acceleration:.3f} s)')
     assert stopped_at <= bound
+    # It stopped on its wheels: over the stop the ground truth went as far as the wheels rolled
+    # (no skid), and it never braked harder than the wheels can.
+    t_brake = last + 0.8 * CMD_VEL_TIMEOUT
+    joints = [m for m in rig.joints.snapshot()[-1500:] if stamp_to_sec(m.header.stamp) > t_brake]
+    first = at_stamp(rig.truth, joints[0].header.stamp)
+    wheels = [[m.position[m.name.index(n)] for n in WHEEL_JOINTS] for m in (joints[0], joints[-1])]
+    rolled = np.mean(np.subtract(wheels[1], wheels[0])) * 0.5 * BASE.wheel_diameter
+    went = float(np.hypot(*(xy[-1] - (first.pose.position.x, first.pose.position.y))))
+    print(f'from {t_brake - last:.2f} s on: base {went * 1e3:.1f} mm, wheels rolled '
+          f'{rolled * 1e3:.1f} mm')
+    assert went == pytest.approx(rolled, abs=SKID_M)
+    after = t > last
+    k = 6      # 50 ms of ground truth at 120 Hz
+    deceleration = np.max(-(v[after][k:] - v[after][:-k]) / (t[after][k:] - t[after][:-k]))
+    print(f'braking at up to {deceleration:.2f} m/s^2 (wheel ramp {rim_acceleration:.2f} m/s^2)')
+    assert deceleration < 1.05 * rim_acceleration
     # And it stays there.
-    assert np.all(v[t > last + bound] < 0.002)
+    rest = poses[int(np.searchsorted(t, last + stopped_at))]
+    assert moved(rest.pose, poses[-1].pose) == (0, 0)
 
 
 def test_after_a_sim_reset_the_robot_stays_at_the_origin_and_takes_goals(rig):
