@@ -10,6 +10,7 @@ gaze_controller:
     eye_policy: symmetric            # symmetric (optimal observation pose) | verge
     base_frame: base_link            # frame of target/point (read only)
     status_rate: 10.0                # [Hz] loss check and status while no target arrives
+    search_rate: 30.0                # [Hz] search set-points of the eyes (read only)
     # Strategy independent.
     target_timeout: 1.0              # [s] no target point: base stops, head holds
     approach_distance: 0.6           # [m] approach stops with the target this far ahead
@@ -23,6 +24,16 @@ gaze_controller:
     prediction_gap: 0.06             # [s] late points: cycles on the predicted target
     max_stamp_age: 1.0               # [s] older points / pixels / joint states are dropped
     max_stamp_future: 0.1            # [s] points / pixels / joint states further ahead dropped
+    # Search while the target is lost: the eyes alone (neck and base hold) visit the centre,
+    # then the corners (+-a pan, +-t tilt) around it, first toward where the target was last
+    # seen (left / right, down / up; left and down at start-up). The five views tile
+    # +-(a + 29.7 deg) x +-(t + 23.2 deg) when a < 59 deg and t < 46 deg.
+    search: true                     # false: the eyes hold too
+    search_delay: 0.5                # [s] after the loss, and this long without point or pixel
+    search_pan_amplitude: 0.6        # [rad] 34 deg (eye pan range 45 deg; view +-29.7 deg)
+    search_tilt_amplitude: 0.35      # [rad] 20 deg (eye tilt range 45 deg; view +-23.2 deg)
+    search_dwell: 0.2                # [s] rest at each point
+    search_speed: 2.5                # [rad/s] 143 deg/s set-point speed (eye max 200 deg/s)
     # Strategy hierarchy (paper 002, gaze_math.md A). Each working limit must not exceed its
     # trigger (refused at start-up and at run time: the head would turn away from the target).
     hierarchy:

@@ -12,7 +12,8 @@ import pytest
 from support.rosgraph import CONFIG
 import yaml
 
-NODE_LEVEL = {'use_sim_time', 'mode', 'strategy', 'eye_policy', 'base_frame', 'status_rate'}
+NODE_LEVEL = {'use_sim_time', 'mode', 'strategy', 'eye_policy', 'base_frame', 'status_rate',
+              'search_rate'}
 
 
 def flat_params():

@@ -1,5 +1,6 @@
 """The strategy-independent gaze cycle (gaze_controller.controller), without ROS: bad input,
-target loss, one camera only, modes, strategy switches, latency and base goals."""
+target loss, one camera only, modes, strategy switches, latency and base goals (sent only while
+the base is needed). The search while the target is lost: test_gaze_search.py."""
 
 import math
 
@@ -48,7 +49,7 @@ def test_a_point_gives_one_named_cycle_within_the_ranges():
     assert isinstance(out, CycleOutput)
     assert out.head.shape == (6,) and MODEL.within_limits(out.head)
     assert list(out.desired) == list(HEAD_JOINTS) + ['base_yaw', 'base_forward']
-    assert out.goal == (1.2, 0.0, 0.0)  # track, eyes only: the base holds
+    assert out.goal is None  # track, eyes only: the base is not needed, no goal at all
     assert out.status['mode'] == 'track' and out.status['level'] == 'eyes'
     for key in ('target_age', 'error_u_px', 'error_v_px', 'error_rad'):
         assert math.isfinite(out.status[key])
@@ -87,18 +88,51 @@ def test_idle_mode_commands_nothing():
     assert out.head is None and out.goal is None and out.status['mode'] == 'idle'
 
 
-def test_target_loss_stops_the_base_and_holds_the_head():
+def test_target_loss_holds_the_head_and_leaves_a_base_it_did_not_move_alone():
     c = controller(target_timeout=0.5)
     q = np.array([0.1, 0.05, 0.2, 0.0, 0.2, 0.0])
     feed(c, POINT, 1.2, q)
     assert c.check_timeout(1.5) is None
     out = c.check_timeout(1.8)
-    assert out is not None and out.goal[1:] == (0.0, 0.0)
+    assert out is not None and out.goal is None  # the eyes sufficed: the base was never ours
     assert np.array_equal(out.head, q)  # holds the measured pose
     assert c.check_timeout(2.0) is None  # once
     assert c.base_status(2.0)['target_lost'] == 1.0
     out = feed(c, POINT, 2.1, q)
     assert isinstance(out, CycleOutput) and out.status['target_lost'] == 0.0
+
+
+AHEAD = np.array([2.0, 0.0, 1.25])
+
+
+def test_approach_goals_flow_while_driving_then_one_zero_goal_on_loss():
+    c = controller(mode='approach', target_timeout=0.5)
+    goals = [feed(c, AHEAD, 1.2 + k / 30.0).goal for k in range(10)]
+    assert all(g is not None and g[2] > 1.0 for g in goals)  # facing it: drives
+    out = c.check_timeout(1.2 + 9 / 30.0 + 0.6)
+    assert out.goal is not None and out.goal[1:] == (0.0, 0.0)
+    assert c.check_timeout(2.5) is None
+    # Lost: a pixel of one camera steers the eyes but sends no second stop.
+    c.on_joint_state(2.6, joints())
+    assert c.on_pixel('left', 2.6, 250.0, 150.0, 2.61).goal is None
+
+
+def test_one_zero_goal_when_the_base_should_stop_then_nothing():
+    c = controller(mode='approach')
+    for k in range(5):
+        assert feed(c, AHEAD, 1.2 + k / 30.0).goal[2] > 1.0
+    # The target now lies the approach distance ahead: arrived, the base should stop.
+    outs = [feed(c, np.array([0.6, 0.0, 1.25]), 1.4 + k / 30.0) for k in range(5)]
+    assert outs[0].goal is not None and outs[0].goal[1:] == (0.0, 0.0)
+    assert all(o.goal is None for o in outs[1:])
+    assert all(o.head is not None for o in outs)  # the eyes and head keep tracking
+
+
+def test_stop_by_mode_idle_sends_a_zero_goal_even_for_a_still_base():
+    c = controller()
+    assert feed(c, POINT, 1.2).goal is None
+    out = c.set_mode('idle', 1.25)
+    assert out.goal is not None and out.goal[1:] == (0.0, 0.0)
 
 
 def test_one_camera_only_turns_both_eyes_together_toward_its_pixel():
@@ -125,6 +159,18 @@ def test_bad_pixels_are_dropped(side, u, v, reason):
     c = controller()
     result = c.on_pixel(side, 1.1, u, v, 1.1)
     assert result[0] is None and reason in result[1]
+
+
+def test_points_seen_before_the_head_was_re_homed_are_dropped():
+    """A simulator reset puts the head home: a point from older images belongs to a base_link
+    and head pose that no longer exist and must not turn the head."""
+    c = controller()
+    q = np.array([0.3, 0.0, 0.2, 0.0, 0.2, 0.0])
+    feed(c, POINT, 1.2, q)
+    c.on_joint_state(1.3, joints())  # home again, faster than the steppers could get there
+    result = c.on_target(1.25, POINT, 1.31)
+    assert result[0] is None and 're-homed' in result[1]
+    assert isinstance(c.on_target(1.3, POINT, 1.32), CycleOutput)
 
 
 def test_strategy_switch_restarts_from_the_measured_pose():

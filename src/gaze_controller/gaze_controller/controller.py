@@ -12,8 +12,17 @@ the clock) into :class:`CycleOutput` commands. Around the strategy's geometry it
   never counts motion twice;
 * mode (``track``, ``approach``, ``idle``) and strategy switches without a jump (the new
   strategy starts from the measured pose);
-* target loss: after ``target_timeout`` without a point the base stops (zero goal) and the
-  head holds where it is; a new point resumes tracking;
+* target loss: after ``target_timeout`` without a point the head holds where it is and, if
+  this controller had the base moving, the base stops (one zero goal); a new point resumes
+  tracking;
+* search: while the target is lost (or was never seen) and neither a point nor a pixel came
+  for ``search_delay``, the eyes alone sweep :func:`search_pattern` conjugately at
+  ``search_speed`` (the neck holds, the base is not commanded); the first pixel of either
+  camera ends it (one-camera look-and-move, then tracking);
+* base goals only while the base is needed: goals flow while the strategy moves the base, then
+  one zero (stop) goal when it should stop; nothing while the base is not needed, so a user's
+  ``cmd_vel`` is never overridden by goals that ask for nothing. Switching to ``idle`` (the
+  stop service) always sends one zero goal: the user asked the robot to stop;
 * one camera only: while points are missing but one camera still reports the target's pixel,
   both eyes turn together (conjugately) toward it by look-and-move from the joint angles at
   that image's instant (``gaze_math.md`` D), until both cameras see it again;
@@ -37,6 +46,9 @@ __all__ = [
     'MODES',
     'CONTROLLER_PARAMETERS',
     'ControllerConfig',
+    'check_search',
+    'search_pattern',
+    'EyeSearch',
     'BaseOdometry',
     'TargetPredictor',
     'CycleOutput',
@@ -75,6 +87,23 @@ CONTROLLER_PARAMETERS = (
                   'clock) are dropped', 's', 0.01, 10.0),
     ParameterSpec('max_stamp_future', 0.1, 'target points and pixels stamped further ahead of '
                   'the node clock are dropped', 's', 0.0, 10.0),
+    ParameterSpec('search', True, 'while the target is lost the eyes sweep the search pattern '
+                  '(the head and the base hold); false: the eyes hold too'),
+    ParameterSpec('search_delay', 0.5, 'the search starts once the target is lost and neither a '
+                  'target point nor a pixel arrived for this long (since start-up or since the '
+                  'newest one); so after max(target_timeout, search_delay) of silence', 's',
+                  0.0, 10.0),
+    ParameterSpec('search_pan_amplitude', 0.6, 'search pattern: eye pan of its corners (+-a); '
+                  'within the eye pan range and below the horizontal view (59 deg) so that '
+                  'the views overlap', 'rad', 0.0, 0.7854),
+    ParameterSpec('search_tilt_amplitude', 0.35, 'search pattern: eye tilt of its corners '
+                  '(+-t; 0: one row); within the eye tilt range and below the vertical view '
+                  '(46 deg)', 'rad', 0.0, 0.7854),
+    ParameterSpec('search_dwell', 0.2, 'search pattern: time the eyes rest at each point once '
+                  'there (a few camera frames and the perception latency)', 's', 0.0, 5.0),
+    ParameterSpec('search_speed', 2.5, "search pattern: speed of the eyes' set-point between "
+                  "points (at most the eye steppers' max speed; the camera still sees the "
+                  'target during a move)', 'rad/s', 0.05, 3.4907),
 )
 
 
@@ -94,12 +123,133 @@ class ControllerConfig:
     prediction_gap: float = 0.06
     max_stamp_age: float = 1.0
     max_stamp_future: float = 0.1
+    search: bool = True
+    search_delay: float = 0.5
+    search_pan_amplitude: float = 0.6
+    search_tilt_amplitude: float = 0.35
+    search_dwell: float = 0.2
+    search_speed: float = 2.5
 
     @classmethod
     def from_params(cls, params):
         """Build from a ``{name: value}`` dict (missing names take the defaults)."""
-        names = {spec.name for spec in CONTROLLER_PARAMETERS}
-        return cls(**{k: float(v) for k, v in params.items() if k in names})
+        kinds = {spec.name: type(spec.default) for spec in CONTROLLER_PARAMETERS}
+        return cls(**{k: kinds[k](v) for k, v in params.items() if k in kinds})
+
+
+def check_search(cfg, model):
+    """Raise ``ValueError`` naming the parameter if the search pattern does not fit the eyes.
+
+    The amplitudes must lie inside both eyes' pan / tilt ranges (a clamped point would make
+    the pattern lopsided) and the speed must not exceed the slowest eye joint's max speed (a
+    set-point running ahead of the stepper would make it lag and skip the dwell).
+    """
+    joints = model.description.joints
+    for name, axis in (('search_pan_amplitude', 'pan'), ('search_tilt_amplitude', 'tilt')):
+        value = getattr(cfg, name)
+        for side in ('left', 'right'):
+            spec = joints[f'{side}_eye_{axis}']
+            if value > min(-spec.lower, spec.upper):
+                raise ValueError(f'parameter {name!r}: {value!r} rad lies beyond the '
+                                 f'{side}_eye_{axis} range [{spec.lower!r}, {spec.upper!r}]')
+    slowest = min(joints[f'{s}_eye_{a}'].max_velocity
+                  for s in ('left', 'right') for a in ('pan', 'tilt'))
+    if cfg.search_speed > slowest:
+        raise ValueError(f"parameter 'search_speed': {cfg.search_speed!r} rad/s exceeds the "
+                         f"eye steppers' max speed {slowest!r} rad/s")
+
+
+# -- search ------------------------------------------------------------------------------------
+
+def search_pattern(pan_amplitude, tilt_amplitude, first_side=1.0, first_tilt_side=1.0):
+    """Vertices ``[(pan, tilt), ...]`` (rad, URDF signs: pan + left, tilt + down) of a search.
+
+    The centre, then the four corners of the a x t box, around it:
+    (0, 0), (s a, r t), (s a, -r t), (-s a, -r t), (-s a, r t); a = ``pan_amplitude``,
+    t = ``tilt_amplitude``, s the sign of ``first_side`` (+1: left first), r that of
+    ``first_tilt_side`` (+1: down first). With each amplitude below the camera's view
+    (a < 2 x its half view, t likewise) a corner's view overlaps the centre's, so the five
+    views tile nearly all of +-(a + half view) x +-(t + half view); edge midpoints would add
+    little but time. Toward the diagonals a corner's footprint shrinks (projection): the
+    defaults (34 deg, 20 deg) cover +-62 deg x +-38 deg and every direction within 38 deg
+    of the head's axis at the dwell points (the moves between them sweep the rest); a t
+    above 22 deg opens gaps between the centre's and the corners' views. A sweep then
+    starts again at (0, 0). With a zero amplitude the pattern is the line (0, 0), (s a, 0),
+    (-s a, 0) or (0, 0), (0, r t), (0, -r t).
+    """
+    a, t = float(pan_amplitude), float(tilt_amplitude)
+    if not (math.isfinite(a) and math.isfinite(t)) or a < 0.0 or t < 0.0:
+        raise ValueError(f'amplitudes must be finite and >= 0, got {pan_amplitude!r}, '
+                         f'{tilt_amplitude!r}')
+    a = -a if first_side < 0.0 else a
+    t = -t if first_tilt_side < 0.0 else t
+    if a == 0.0 and t == 0.0:
+        return [(0.0, 0.0)]
+    if t == 0.0:
+        return [(0.0, 0.0), (a, 0.0), (-a, 0.0)]
+    if a == 0.0:
+        return [(0.0, 0.0), (0.0, t), (0.0, -t)]
+    return [(0.0, 0.0), (a, t), (a, -t), (-a, -t), (-a, t)]
+
+
+class EyeSearch:
+    """The eyes' conjugate set-point (pan, tilt) (rad) moving through search vertices.
+
+    Between vertices the set-point moves in a straight line at ``speed`` (rad/s, on each axis
+    at most), so the steppers follow it at a steady speed instead of slewing at their maximum.
+    At a vertex it rests ``dwell`` s, counted once the measured eyes got there (within
+    ``ARRIVED`` rad), or ``SETTLE_MAX`` s after the set-point did if they cannot. After the
+    last vertex it starts again at the first.
+    """
+
+    ARRIVED = 0.01
+    SETTLE_MAX = 0.5
+    #: A longer gap between updates (a busy machine) moves the set-point by this much time only.
+    MAX_STEP = 0.2
+
+    def __init__(self, vertices, speed, dwell, start, now):
+        if not vertices:
+            raise ValueError('a search needs at least one vertex')
+        if not (speed > 0.0 and dwell >= 0.0):
+            raise ValueError(f'speed must be > 0 and dwell >= 0, got {speed!r}, {dwell!r}')
+        self.vertices = [np.array(v, dtype=float) for v in vertices]
+        self.speed = float(speed)
+        self.dwell = float(dwell)
+        self.setpoint = np.array(start, dtype=float)
+        self.index = 0
+        self.time = float(now)
+        self._reached_at = None   # node time the set-point reached the vertex
+        self._rest_from = None    # node time the dwell started
+
+    @property
+    def target(self):
+        """The vertex (pan, tilt) (rad) the set-point is heading for or resting at."""
+        return self.vertices[self.index]
+
+    def update(self, now, measured=None):
+        """The set-point (pan, tilt) (rad) at node time ``now`` (s); ``measured``: the eyes'
+        mean (pan, tilt) (rad) or None."""
+        dt = min(max(float(now) - self.time, 0.0), self.MAX_STEP)
+        self.time = float(now)
+        d = self.target - self.setpoint
+        dist = float(np.max(np.abs(d)))
+        if dist > 0.0:
+            step = self.speed * dt
+            self.setpoint = self.target.copy() if step >= dist else self.setpoint + d * (
+                step / dist)
+            if step < dist:
+                return tuple(self.setpoint)
+        if self._reached_at is None:
+            self._reached_at = now
+        if self._rest_from is None:
+            there = measured is not None and np.max(np.abs(
+                np.asarray(measured, dtype=float) - self.target)) <= self.ARRIVED
+            if there or now - self._reached_at >= self.SETTLE_MAX:
+                self._rest_from = now
+        if self._rest_from is not None and now - self._rest_from >= self.dwell:
+            self.index = (self.index + 1) % len(self.vertices)
+            self._reached_at = self._rest_from = None
+        return tuple(self.setpoint)
 
 
 # -- odometry ----------------------------------------------------------------------------------
@@ -291,6 +441,7 @@ class GazeController:
         base = model.description.base
         self.params = dict(params)
         self.cfg = ControllerConfig.from_params(self.params)
+        check_search(self.cfg, model)
         self.mode = str(self.params.get('mode', 'track'))
         if self.mode not in MODES:
             raise ValueError(f"parameter 'mode': {self.mode!r} not one of {list(MODES)}")
@@ -313,6 +464,14 @@ class GazeController:
         self._heading_lock = None
         self._needs_reset = True
         self.head_velocity = None
+        self.last_input_time = None      # node clock of the newest accepted point or pixel
+        self._started = None             # node clock of the first search check (start-up)
+        self._search = None              # the running EyeSearch, None when not searching
+        self._search_neck = None         # neck joints (2,) (rad) held during the search
+        self._neck_hold = None           # neck joints the last hold commanded
+        self._target_side = (1.0, 1.0)   # the target last seen left (+1) / below (+1)
+        self._restart_stamp = None       # stamp of the joint state the head jumped at
+        self._base_moving = False        # a non-zero goal went out and no stop since
 
     # -- configuration -----------------------------------------------------------------------
 
@@ -330,9 +489,10 @@ class GazeController:
         self.mode = mode
         self._needs_reset = True
         self._heading_lock = None
+        self._search = None
         if mode == 'idle':
             self.level = 'idle'
-            return self._hold(now, 'mode idle')
+            return self._hold(now, 'mode idle', always_stop=True)
         return None
 
     def set_params(self, params):
@@ -342,10 +502,12 @@ class GazeController:
         name = str(merged.get('strategy', 'hierarchy'))
         strategy = make_strategy(name, self.model, merged)
         cfg = ControllerConfig.from_params(merged)
+        check_search(cfg, self.model)
         self.params, self.cfg, self.strategy, self.strategy_name = merged, cfg, strategy, name
         self.predictor = TargetPredictor(cfg.velocity_window, cfg.velocity_deadband,
                                          cfg.max_target_speed, cfg.jump_distance)
         self._needs_reset = True
+        self._search = None  # a changed pattern starts afresh
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -365,6 +527,9 @@ class GazeController:
                 self.odometry.reset()
                 self.predictor.reset()
                 self._needs_reset = True
+                self._search = None      # restart the sweep from the new pose
+                self._neck_hold = None
+                self._restart_stamp = stamp
         self.joints.add(stamp, joints)
         vel = np.array([joints[n][1] for n in HEAD_JOINTS])
         self.head_velocity = tuple(float(v) for v in vel) if np.all(np.isfinite(vel)) else None
@@ -395,6 +560,9 @@ class GazeController:
         q = self.measured_head()
         if q is None:
             return None, 'no joint_states yet'
+        if self._restart_stamp is not None and stamp < self._restart_stamp:
+            # Its base_link and head pose no longer exist (a simulator reset, a re-homed head).
+            return None, 'seen before the head was re-homed'
         if self.last_point_stamp is not None and stamp <= self.last_point_stamp:
             if stamp < self.last_point_stamp - 1.0:
                 self.last_point_stamp = None  # the clock went back: a restart
@@ -406,6 +574,8 @@ class GazeController:
         resumed = self.lost
         self.lost = False
         self.last_point_time = now
+        self.last_input_time = now
+        self._search = None
         self.last_point_stamp = stamp
         if self.mode == 'idle':
             self.level = 'idle'
@@ -472,8 +642,13 @@ class GazeController:
             names = [n for n, a, b in zip(HEAD_JOINTS, head, clamped) if abs(a - b) > 1e-9]
             out.warnings.append(f'head command clamped to the joint ranges: {names}')
         out.head = clamped
-        out.goal = self._goal(stamp, pose_t, pose_exec, cmd.base_yaw, cmd.base_forward)
+        out.goal = self._gate(self._goal(stamp, pose_t, pose_exec, cmd.base_yaw,
+                                         cmd.base_forward))
         self.level = cmd.level
+        # Where the target was relative to the head: the search looks there first.
+        bearing = math.atan2(target_exec[1], target_exec[0]) - float(q[0])
+        below = 0.5 * (clamped[3] + clamped[5])
+        self._target_side = (1.0 if bearing >= 0.0 else -1.0, 1.0 if below >= 0.0 else -1.0)
         self.last_head = clamped
         offsets = self.geom.offsets_from_joints(clamped, target_exec)
         if all(math.isfinite(v) for pair in offsets for v in pair):
@@ -483,6 +658,23 @@ class GazeController:
         out.desired['base_forward'] = float(cmd.base_forward)
         out.status = self._status(now, point_base, q, cmd)
         return out
+
+    def _gate(self, goal, always_stop=False):
+        """The goal to publish, or None: motion goals always; a zero (stop) goal once, when the
+        base this controller moved should stop (or always with ``always_stop``).
+
+        No repeats: goals are reliable (depth 10) and a zero goal resent after the stop would
+        cancel a user's ``cmd_vel`` issued since (base_driver: the newest source wins).
+        """
+        if goal is None:
+            return None
+        if goal[1] != 0.0 or goal[2] != 0.0:
+            self._base_moving = True
+            return goal
+        if self._base_moving or always_stop:
+            self._base_moving = False
+            return goal
+        return None
 
     def _goal(self, stamp, pose_t, pose_exec, yaw, forward):
         """(stamp, yaw, forward) relative to base_link at ``stamp`` for the command's motion."""
@@ -524,6 +716,8 @@ class GazeController:
             return None, problem
         other = 'right' if side == 'left' else 'left'
         self.last_pixel_stamp[side] = max(stamp, self.last_pixel_stamp.get(side, -math.inf))
+        self.last_input_time = now
+        self._search = None  # a camera sees the target: look-and-move takes over
         if self.mode == 'idle':
             return None
         # Only one camera sees the target: no point and no pixel of the other camera for a
@@ -559,7 +753,7 @@ class GazeController:
         out.desired['base_yaw'] = 0.0
         out.desired['base_forward'] = 0.0
         if self.lost:
-            out.goal = (stamp, 0.0, 0.0)
+            out.goal = self._gate((stamp, 0.0, 0.0))
         self._needs_reset = True
         err = (abs(u - cx - du0 + ox), abs(v - cy - dv0 + oy), math.hypot(d_pan, d_tilt) / gain)
         self.last_errors = err
@@ -579,16 +773,69 @@ class GazeController:
         self._needs_reset = True
         return self._hold(now, 'target lost')
 
-    def _hold(self, now, why):
+    def _hold(self, now, why, always_stop=False):
+        """Head held at the measured pose; a zero goal if the base should stop (``_gate``)."""
         out = CycleOutput(status=self.base_status(now))
         q = self.measured_head()
         if q is not None:
             out.head = self.model.clamp(q)
             self.last_head = out.head
+            self._neck_hold = out.head[:2].copy()
         stamp = self.odometry.stamp if self.odometry.stamp is not None else now
-        out.goal = (stamp, 0.0, 0.0)
+        out.goal = self._gate((stamp, 0.0, 0.0), always_stop)
         self._heading_lock = None
-        out.warnings.append(f'{why}: base stopped, head holding')
+        out.warnings.append(f'{why}: head holding' + (', base stopped' if out.goal else ''))
+        return out
+
+    def search_cycle(self, now):
+        """Called periodically: while the target is lost the eyes sweep the search pattern.
+
+        Starts once the target is lost (``target_timeout`` without a point, or none yet) and
+        neither a point nor a pixel arrived for ``search_delay`` (counted from start-up: the
+        first call with joint states). The neck holds where the loss left it, the eyes move
+        conjugately (equal pans, equal tilts) through :func:`search_pattern`, first toward the
+        side (left / right, then down / up) the target was last seen on relative to the head
+        (left, then down, at start-up); the base gets no goal. Returns a
+        :class:`CycleOutput` when the eyes' set-point moved, else None.
+        """
+        cfg = self.cfg
+        if not cfg.search or self.mode == 'idle' or not self.lost:
+            self._search = None
+            return None
+        q = self.measured_head()
+        if q is None:
+            return None
+        quiet_from = self._started
+        if self.last_input_time is not None and quiet_from is not None:
+            quiet_from = max(quiet_from, self.last_input_time)
+        if quiet_from is None or now < quiet_from - 1.0:
+            # Start-up, or the clock went back (a restart): the quiet time starts now.
+            self._started, self.last_input_time = now, None
+            self._search = None
+            return None
+        if now - quiet_from < cfg.search_delay:
+            return None
+        eyes = (0.5 * (q[2] + q[4]), 0.5 * (q[3] + q[5]))
+        started = self._search is None
+        if started:
+            vertices = search_pattern(cfg.search_pan_amplitude, cfg.search_tilt_amplitude,
+                                      *self._target_side)
+            self._search = EyeSearch(vertices, cfg.search_speed, cfg.search_dwell, eyes, now)
+            neck = self._neck_hold if self._neck_hold is not None else q[:2]
+            self._search_neck = np.array(neck, dtype=float)
+        pan, tilt = self._search.update(now, eyes)
+        head = self.model.clamp(np.array([*self._search_neck, pan, tilt, pan, tilt]))
+        if not started and self.last_head is not None and np.array_equal(head, self.last_head):
+            return None  # resting at a vertex: the command stands
+        self.last_head = head
+        self._needs_reset = True
+        out = CycleOutput(head=head)
+        out.desired = dict(zip(HEAD_JOINTS, head))
+        out.desired['base_yaw'] = 0.0
+        out.desired['base_forward'] = 0.0
+        if started:
+            out.warnings.append('searching: no target for '
+                                f'{now - quiet_from:.1f} s, the eyes sweep, head and base hold')
         return out
 
     # -- status ------------------------------------------------------------------------------
@@ -602,7 +849,7 @@ class GazeController:
         return {'mode': self.mode, 'strategy': self.strategy_name,
                 'eye_policy': str(self.params.get('eye_policy', 'symmetric')),
                 'level': self.level, 'target_age': self.target_age(now),
-                'target_lost': float(self.lost)}
+                'target_lost': float(self.lost), 'searching': float(self._search is not None)}
 
     def _status(self, now, point_base, q, cmd=None):
         """Errors of the target as the cameras see it now (model), and the command's state."""

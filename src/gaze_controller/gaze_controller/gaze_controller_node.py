@@ -7,9 +7,12 @@ Thin wrapper around :class:`gaze_controller.controller.GazeController` (topics o
   ``target/right_pixel`` (PointStamped, x = u, y = v px) and ``joint_states`` (sensor QoS);
 * publishes ``head_controller/joint_trajectory`` (six named head joints, one point),
   ``base_driver/goal`` (PoseStamped in base_link: yaw and forward distance relative to
-  base_link at the stamp; resent every cycle; zero means stop), ``gaze/desired_pose``
-  (JointState: six head joints, ``base_yaw`` rad, ``base_forward`` m) and ``gaze/status``
-  (DiagnosticArray: mode, acting level, target age, errors);
+  base_link at the stamp; resent every cycle while the base moves, then one zero goal to stop
+  it, nothing while the base is not needed), ``gaze/desired_pose`` (JointState: six head
+  joints, ``base_yaw`` rad, ``base_forward`` m) and ``gaze/status`` (DiagnosticArray: mode,
+  acting level, target age, ``target_lost``, ``searching``, errors);
+* while the target is lost the eyes sweep a search pattern (``search*`` parameters) on a
+  ``search_rate`` timer;
 * services ``gaze_controller/approach`` and ``gaze_controller/stop`` (std_srvs/Trigger) set
   ``mode`` to ``approach`` / ``idle``; ``mode``, ``strategy``, ``eye_policy`` and the
   thresholds can be changed at run time (``ros2 param set``).
@@ -70,6 +73,9 @@ class GazeControllerNode(Node):
         status_rate = self._declare('status_rate', 10.0, 'rate of the target-loss check and '
                                     'of gaze/status while no target arrives', unit='Hz',
                                     min_value=1.0, max_value=100.0, read_only=True)
+        search_rate = self._declare('search_rate', 30.0, "rate of the eyes' search set-points "
+                                    'while the target is lost', unit='Hz', min_value=5.0,
+                                    max_value=200.0, read_only=True)
         specs = list(CONTROLLER_PARAMETERS)
         for name in sorted(strategies):
             specs += list(strategies[name].PARAMETERS)
@@ -101,6 +107,7 @@ class GazeControllerNode(Node):
         self.create_service(Trigger, 'gaze_controller/stop', self._on_stop)
         self.add_on_set_parameters_callback(self._on_parameters)
         self.create_timer(1.0 / status_rate, self._on_timer)
+        self.create_timer(1.0 / search_rate, self._on_search_timer)
         gap = params['prediction_gap']
         if gap > 0.0:
             self.create_timer(gap / 2.0, self._on_prediction_timer)
@@ -226,6 +233,9 @@ class GazeControllerNode(Node):
         elif self.core.lost or self.core.mode == 'idle':
             self._publish_status(self.core.base_status(now), now)
 
+    def _on_search_timer(self):
+        self._publish(self.core.search_cycle(self._now()))
+
     def _on_prediction_timer(self):
         self._publish(self.core.predict_cycle(self._now()))
 
@@ -274,8 +284,10 @@ class GazeControllerNode(Node):
         st.hardware_id = 'active_vision_head'
         lost = bool(status.get('target_lost', 0.0))
         st.level = DiagnosticStatus.WARN if lost else DiagnosticStatus.OK
-        st.message = (f'{status.get("mode")}: target lost' if lost and status.get('mode') !=
-                      'idle' else f'{status.get("mode")}: level {status.get("level")}')
+        searching = ', searching' if bool(status.get('searching', 0.0)) else ''
+        st.message = (f'{status.get("mode")}: target lost{searching}' if lost and
+                      status.get('mode') != 'idle' else
+                      f'{status.get("mode")}: level {status.get("level")}')
         st.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in status.items()]
         msg.status = [st]
         self._status_pub.publish(msg)
