@@ -7,6 +7,10 @@ measured on the ground truth of the rendered images (``support.groundtruth``: si
 sim/robot_pose and joint_states), never on the controller's own estimate. Waits are in
 simulated time.
 
+A target outside both images is found by the controller's search (the eyes sweep while the
+neck and the base hold): the approach starts from the home pose with the target 35 deg to the
+left, outside both views (+-29.7 deg), and the step scenario's jumps may leave the view.
+
 Errors follow the issue's definitions: for the ``symmetric`` eye policy |du_l + du_r| / 2 and
 |dv_l + dv_r| / 2 (px), for ``verge`` |du| and |dv| in both images. Tolerances come from the
 robot's resolution: a stepper step (0.072 deg) moves the image by 0.44 px.
@@ -215,6 +219,27 @@ class Rig:
                        np.array(cols[3]), np.unwrap(np.array(cols[4])), np.array(cols[5]),
                        np.array(cols[6]))
 
+    def wait_status(self, predicate, t0, duration, what):
+        """Wait up to ``duration`` s of simulated time until ``predicate`` holds for the
+        gaze/status dicts published since sim time ``t0`` (oldest first)."""
+        t_end = self.now() + duration
+        while not predicate(self.status_values(t0)):
+            assert self.now() < t_end, f'{what} within {duration:.1f} s of simulated time'
+            self.wait_sim(0.1)
+        return self.now()
+
+    def found_after_search(self, t0, duration):
+        """Wait until, since ``t0``, the eyes searched and the target was then tracked
+        again; returns the sim time of the first status seeing it."""
+        def found(values):
+            i = next((k for k, v in enumerate(values) if v.get('searching') == '1'), None)
+            return i is not None and any(v['target_lost'] == '0' for v in values[i:])
+        self.wait_status(found, t0, duration, 'the target found by the search')
+        msgs = [m for m in self.status.snapshot() if stamp(m) >= t0]
+        values = [{kv.key: kv.value for kv in m.status[0].values} for m in msgs]
+        i = next(k for k, v in enumerate(values) if v.get('searching') == '1')
+        return next(stamp(m) for m, v in zip(msgs[i:], values[i:]) if v['target_lost'] == '0')
+
     def status_values(self, t0):
         """gaze/status key-value dicts published since sim time t0."""
         return [{kv.key: kv.value for kv in m.status[0].values}
@@ -239,6 +264,14 @@ class Rig:
         for i, n in enumerate(HEAD_JOINTS):
             ax[2].plot(t, np.degrees(s.q[:, i]), label=n)
         ax[2].plot(t, np.degrees(s.yaw - s.yaw[0]), 'k', label='base yaw')
+        # Far outside an image the projection grows without bound: keep the axes readable
+        # and shade the spans with the target outside either image.
+        ax[0].set_ylim(-1.5 * WIDTH, 1.5 * WIDTH)
+        ax[1].set_ylim(-1.5 * HEIGHT, 1.5 * HEIGHT)
+        out = ~inside_both(s)
+        for a in ax[:2]:
+            a.fill_between(t, 0, 1, where=out, color='0.85', transform=a.get_xaxis_transform(),
+                           label='outside an image')
         for a, unit in zip(ax, ('px', 'px', 'deg')):
             a.grid()
             a.legend(loc='upper right', fontsize=7)
@@ -268,6 +301,20 @@ def settle_time(s, t_jump, tol_px, policy='symmetric'):
     if bad[-1] == len(s) - 1:
         return math.inf
     return s.t[bad[-1] + 1] - t_jump
+
+
+def inside_both(s, margin=0.0):
+    """Per sample: the target's true pixel lies inside both images (``margin`` px in)."""
+    ok = np.ones(len(s), dtype=bool)
+    for uv in (s.uv_left, s.uv_right):
+        ok &= (uv[:, 0] >= margin) & (uv[:, 0] <= WIDTH - 1 - margin)
+        ok &= (uv[:, 1] >= margin) & (uv[:, 1] <= HEIGHT - 1 - margin)
+    return ok
+
+
+def is_zero(goal):
+    """A base_driver/goal asking for no motion (stop)."""
+    return goal.pose.position.x == 0.0 and abs(goal.pose.orientation.z) < 1e-9
 
 
 def assert_still(s, what):
@@ -338,20 +385,29 @@ def test_jump_beyond_the_eye_range_turns_the_head(rig):
     assert np.ptp(s.yaw) < math.radians(0.05), 'the base turned though the head sufficed'
 
 
-def test_target_loss_stops_the_base_holds_the_head_and_resumes(rig):
+def test_target_loss_holds_head_and_base_the_eyes_search_and_tracking_resumes(rig):
     rig.put_target(math.radians(10.0))
     rig.wait_sim(1.0)
-    rig.put_target(math.pi, distance=3.0)  # behind the robot: neither camera sees it
+    t_gone = rig.put_target(math.pi, distance=3.0)  # behind the robot: neither camera sees it
     timeout = GAZE['target_timeout']
     t_lost = rig.wait_sim(timeout + 0.5)
     hold = rig.samples(t_lost - 0.3, rig.wait_sim(1.0))
-    assert np.ptp(hold.q, axis=0).max() == 0.0, 'the head moved while the target was lost'
+    # The neck holds and the base stays (no runaway); the eyes alone sweep, conjugately.
+    assert np.ptp(hold.q[:, NECK], axis=0).max() == 0.0, 'the neck moved while lost'
     assert_still(hold, 'lost')
-    last_goal = rig.goals.last()
-    assert last_goal.pose.position.x == 0.0 and abs(last_goal.pose.orientation.z) < 1e-9
+    pans = hold.q[:, EYE_PANS]
+    assert np.ptp(pans[:, 0]) > math.radians(10.0), 'the eyes did not search'
+    step = DESC.joints['left_eye_pan'].step
+    assert np.abs(pans[:, 0] - pans[:, 1]).max() <= 2.0 * step + 1e-9, 'eyes not conjugate'
+    # No goal asks the base to move after the target went (one zero goal at most).
+    after = [g for g in rig.goals.snapshot() if stamp(g) >= t_gone]
+    assert all(is_zero(g) for g in after) and len(after) <= 1, len(after)
     status = rig.status_values(t_lost)
-    assert status and status[-1]['target_lost'] == '1'
-    rig.put_target(math.radians(-5.0))
+    assert status and status[-1]['target_lost'] == '1' and status[-1]['searching'] == '1'
+    t_back = rig.put_target(math.radians(-5.0))
+    t_found = rig.wait_status(lambda v: any(x['target_lost'] == '0' for x in v), t_back, 10.0,
+                              'the target seen again')
+    print(f'loss: target found again {t_found - t_back:.2f} s after it reappeared')
     t1 = rig.wait_sim(1.5)
     eu, ev = rig.samples(t1 - 0.3, t1).errors('symmetric')
     assert eu.max() <= 2.0 and ev.max() <= 2.0, (eu.max(), ev.max())
@@ -382,13 +438,40 @@ def test_orbit(rig):
     assert drawdown.max() <= math.radians(5.0), math.degrees(drawdown.max())
 
 
-def test_approach(rig):
-    robot = rig.robots.last()
-    start_xy = np.array([robot.pose.position.x, robot.pose.position.y])
-    # 35 deg to the left lies outside both fields of view from a straight gaze: first lock on.
-    rig.put_target(math.radians(20.0), distance=2.2, relative_to=robot)
-    rig.wait_sim(1.5)
-    rig.put_target(math.radians(35.0), distance=2.2, relative_to=robot)
+def test_step_scenario_reacquires_the_target_after_every_jump(rig):
+    """Default jumps of 15-40 deg every 3 s: some leave both images; the search finds them."""
+    t0 = rig.reset('step')
+    t1 = rig.wait_sim(12.5)
+    s = rig.samples(t0 + 0.2, t1)
+    rig.plot('step', s)
+    jumps = s.t[1:][np.linalg.norm(np.diff(s.target, axis=0), axis=1) > 0.05]
+    assert len(jumps) >= 3, jumps
+    inside = inside_both(s)
+    print(f'step: target inside both images in {inside.mean():.1%} of {len(s)} samples')
+    ends = list(jumps[1:]) + [s.t[-1]]
+    for t_jump, t_next in zip(jumps, ends):
+        w = (s.t >= t_jump) & (s.t < t_next)
+        out = np.nonzero(w & ~inside)[0]
+        back = 0.0 if len(out) == 0 else s.t[out[-1]] - t_jump
+        print(f'  jump at {t_jump - t0:5.2f} s: inside {inside[w].mean():.0%}, '
+              f'in both for good after {back:.2f} s')
+        # Re-acquired: in both images, and held there, well before the next jump.
+        tail = w & (s.t >= t_next - 0.3)
+        assert inside[tail].all(), f'jump at {t_jump - t0:.2f} s not re-acquired'
+        status = [v for m, v in zip(rig.status.snapshot(), rig.status_values(0.0))
+                  if t_next - 0.3 <= stamp(m) < t_next]
+        assert status and all(v['target_lost'] == '0' for v in status)
+
+
+def test_approach_from_the_home_pose(rig):
+    # 35 deg to the left lies outside both fields of view from the home pose: the search finds
+    # it (the neck and the base hold meanwhile), then the robot tracks it and approaches.
+    t0 = rig.reset('approach')
+    start_xy = np.zeros(2)
+    t_found = rig.found_after_search(rig.now(), 15.0)  # statuses after the reset only
+    print(f'approach: target found {t_found - t0:.2f} s after the reset')
+    search = rig.samples(t0 + 0.2, t_found)
+    assert np.ptp(search.yaw) < math.radians(0.05) and np.ptp(search.xy, axis=0).max() < 1e-3
     rig.wait_sim(2.0)
     t_cmd = rig.now()
     response = rig.probe.call(rig.approach_client, Trigger.Request())
@@ -403,7 +486,7 @@ def test_approach(rig):
             break
         assert time.monotonic() < deadline, 'the robot did not arrive and stop'
     s = rig.samples(t_cmd, t_end)
-    rig.plot('approach', s)
+    rig.plot('approach', rig.samples(t0 + 0.2, t_end))
     dist = np.linalg.norm(s.xy - s.xy[0], axis=1)
     i_drive = int(np.argmax(dist > 0.01))
     bearing = math.atan2(s.target[i_drive, 1], s.target[i_drive, 0])
@@ -413,6 +496,9 @@ def test_approach(rig):
     assert abs(s.target[-1, 0] - 0.60) <= 0.03, s.target[-1, 0]
     driving = speed > 0.05
     eu, ev = s.errors('symmetric')
+    print(f'approach: drove off at {math.degrees(bearing):.2f} deg, peak {speed.max():.3f} m/s, '
+          f'stopped {s.target[-1, 0]:.3f} m short, while driving error u '
+          f'{eu[driving].max():.1f} px, v {ev[driving].max():.1f} px')
     assert eu[driving].max() <= 25.0 and ev[driving].max() <= 10.0, (eu[driving].max(),
                                                                      ev[driving].max())
     assert rig.status_values(t_cmd)[-1]['mode'] == 'approach'

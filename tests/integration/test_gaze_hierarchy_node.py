@@ -1,6 +1,8 @@
 """The gaze_controller process on its own, fed by a probe: topics, parameters, services and bad
-input (interfaces.md). No simulator: the probe publishes joint_states and target points on
-wall time (``use_sim_time`` false) and plays the robot by echoing the head commands."""
+input (interfaces.md), base goals only while the base is needed, the eyes' search. No
+simulator: the probe publishes joint_states and target points on wall time (``use_sim_time``
+false) and plays the robot by echoing the head commands (the base never moves). The search is
+off unless a case turns it on, so that a lost target leaves the eyes where they are."""
 
 import math
 import time
@@ -31,7 +33,7 @@ class Feeder:
         self.domain = new_domain_id()
         self.proc = NodeProcess('gaze_controller', 'gaze_controller', self.domain,
                                 params={'use_sim_time': False, 'target_timeout': 0.5,
-                                        **(params or {})})
+                                        'search': False, **(params or {})})
         p = self.probe = Probe(self.domain, name='gaze_node_probe')
         self.head = p.recorder(JointTrajectory, 'head_controller/joint_trajectory')
         self.goals = p.recorder(PoseStamped, 'base_driver/goal')
@@ -82,7 +84,8 @@ class Feeder:
 
     def set_param(self, name, value):
         kinds = {str: ('PARAMETER_STRING', 'string_value'),
-                 float: ('PARAMETER_DOUBLE', 'double_value')}
+                 float: ('PARAMETER_DOUBLE', 'double_value'),
+                 bool: ('PARAMETER_BOOL', 'bool_value')}
         kind, field = kinds[type(value)]
         pv = ParameterValue(type=getattr(ParameterType, kind), **{field: value})
         req = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
@@ -109,7 +112,12 @@ def latest_status(f):
     return {kv.key: kv.value for kv in f.status.last().status[0].values}
 
 
+def is_zero(goal):
+    return goal.pose.position.x == 0.0 and goal.pose.orientation.z == 0.0
+
+
 def test_tracks_a_point_with_named_head_commands_in_range(feeder):
+    n_goals = len(feeder.goals)
     feeder.stream((1.5, 0.2, 1.25), 1.0)
     msg = feeder.head.last()
     assert list(msg.joint_names) == list(HEAD_JOINTS) and len(msg.points) == 1
@@ -120,8 +128,8 @@ def test_tracks_a_point_with_named_head_commands_in_range(feeder):
     assert abs((uv_l[0] - cx) + (uv_r[0] - cx)) / 2 < 0.5  # symmetric observation pose
     desired = feeder.desired.last()
     assert list(desired.name) == list(HEAD_JOINTS) + ['base_yaw', 'base_forward']
-    goal = feeder.goals.last()
-    assert goal.header.frame_id == 'base_link' and goal.pose.position.x == 0.0
+    # The eyes alone suffice: no base goal at all (a user's cmd_vel is not overridden).
+    assert len(feeder.goals) == n_goals
     st = latest_status(feeder)
     assert st['mode'] == 'track' and st['level'] == 'eyes' and st['strategy'] == 'hierarchy'
 
@@ -174,16 +182,86 @@ def test_bad_input_moves_nothing_and_the_node_keeps_running(feeder, kind):
     assert 'dropped' in feeder.proc.output()
 
 
-def test_target_loss_stops_the_base_and_holds_the_head(feeder):
+def test_target_loss_holds_the_head(feeder):
+    n_goals = len(feeder.goals)
     feeder.stream((1.5, 0.3, 1.25), 0.5)
     wait_for(lambda: latest_status(feeder)['target_lost'] == '1', 3.0, 'target loss')
-    goal = feeder.goals.last()
-    assert goal.pose.position.x == 0.0 and goal.pose.orientation.z == 0.0
+    assert len(feeder.goals) == n_goals  # the eyes sufficed: the base is not this node's
     hold = np.array(feeder.head.last().points[0].positions)
     assert np.allclose(hold, feeder.q, atol=1e-9)
     assert 'target lost' in feeder.proc.output()
     feeder.stream((1.5, 0.3, 1.25), 0.3)
     assert latest_status(feeder)['target_lost'] == '0'
+
+
+def test_base_goals_only_while_the_base_is_needed(feeder):
+    """Turning in track mode, driving in approach mode: goals flow; when the base level drops,
+    and on target loss, one zero goal, then none."""
+    # 80 deg left: the head turns to its limit, the base turns by the excess.
+    n0 = len(feeder.goals)
+    feeder.stream((0.26, 1.48, 1.25), 1.0)
+    turning = feeder.goals.snapshot()[n0:]
+    assert len(turning) >= 10 and all(g.pose.orientation.z > 0.0 for g in turning[-5:])
+    # Back inside the head's range: the base level drops, one stop goal, then nothing.
+    n1 = len(feeder.goals)
+    feeder.stream((1.5, 0.2, 1.25), 1.0)
+    after = feeder.goals.snapshot()[n1:]
+    assert len(after) == 1 and is_zero(after[0]), [g.pose for g in after]
+    # Approach: drive goals flow; stop the target, and a zero goal comes once it is lost.
+    assert feeder.set_param('mode', 'approach').successful
+    try:
+        n2 = len(feeder.goals)
+        feeder.stream((2.0, 0.0, 1.25), 0.5)
+        t_last = time.monotonic()
+        driving = feeder.goals.snapshot()[n2:]
+        assert len(driving) >= 5 and all(g.pose.position.x > 1.0 for g in driving)
+        n3 = len(feeder.goals)
+        timeout = 0.5  # the feeder's target_timeout
+
+        def first_zero():
+            return next((i for i, g in enumerate(feeder.goals.snapshot()[n3:], n3)
+                         if is_zero(g)), None)
+        # Until the loss, cycles on the predicted target may resend the drive goal.
+        wait_for(lambda: first_zero() is not None, timeout + 1.0, 'the stop goal')
+        i_stop = first_zero()
+        assert all(g.pose.position.x > 1.0 for g in feeder.goals.snapshot()[n3:i_stop])
+        print(f'zero goal {feeder.goals.times[i_stop] - t_last:.3f} s after the last point '
+              f'(target_timeout {timeout} s, loss check at 10 Hz)')
+        time.sleep(0.5)
+        assert len(feeder.goals) == i_stop + 1, 'goals after the stop goal'
+    finally:
+        assert feeder.set_param('mode', 'track').successful
+
+
+def test_search_sweeps_the_eyes_alone_and_a_pixel_ends_it(feeder):
+    feeder.stream((1.5, -0.1, 1.25), 0.3)
+    n_goals = len(feeder.goals)
+    # The feeder's head reaches each command at once: a slow sweep keeps its steps (1/30 s
+    # apart) physical, below what the controller takes for a re-homed head.
+    assert feeder.set_param('search_speed', 1.0).successful
+    assert feeder.set_param('search', True).successful
+    try:
+        wait_for(lambda: latest_status(feeder).get('searching') == '1', 3.0, 'the search')
+        n = len(feeder.head)
+        time.sleep(0.6)
+        sweep = np.array([m.points[0].positions for m in feeder.head.snapshot()[n:]])
+        assert len(sweep) > 5
+        assert np.ptp(sweep[:, 0:2], axis=0).max() == 0.0  # the neck holds
+        assert np.array_equal(sweep[:, 2], sweep[:, 4]) and np.array_equal(sweep[:, 3],
+                                                                            sweep[:, 5])
+        assert np.ptp(sweep[:, 2]) > math.radians(10.0)  # the eyes sweep
+        assert len(feeder.goals) == n_goals
+        assert 'target lost, searching' in feeder.status.last().status[0].message
+        pixel = PointStamped()
+        pixel.header.stamp = sec_to_stamp(feeder.now())
+        pixel.header.frame_id = MODEL.camera['left'].frame
+        pixel.point.x, pixel.point.y = 150.0, 149.5
+        feeder.probe.wait_for_subscribers(feeder.pixel_pub['left'])
+        feeder.pixel_pub['left'].publish(pixel)
+        wait_for(lambda: latest_status(feeder).get('searching') == '0', 2.0, 'the search end')
+    finally:
+        assert feeder.set_param('search', False).successful
+        assert feeder.set_param('search_speed', 2.5).successful
 
 
 def test_mode_switch_at_run_time_and_services(feeder):
