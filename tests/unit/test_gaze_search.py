@@ -267,6 +267,19 @@ def test_no_search_in_idle_or_when_disabled():
     assert all(out is None for _, out, _ in r.run(1.0))
 
 
+def test_after_idle_the_search_holds_the_neck_where_it_now_is():
+    r = Robot(target_timeout=0.5)
+    r.point((1.5, 0.2, 1.25))
+    r.run(1.0)  # lost, searching
+    r.c.set_mode('idle', r.t)
+    for _ in range(30):  # meanwhile someone turns the neck, at stepper speed
+        r.q[0] = min(r.q[0] + 0.02, 0.3)
+        r.tick()
+    r.c.set_mode('track', r.t)
+    outs = [out for _, out, _ in r.run(DELAY + 0.5) if out is not None]
+    assert outs and all(o.head[0] == pytest.approx(0.3) for o in outs)
+
+
 def test_a_head_that_jumps_restarts_the_sweep_from_its_new_pose():
     r = Robot()
     r.run(DELAY + 0.4)

@@ -490,6 +490,7 @@ class GazeController:
         self._needs_reset = True
         self._heading_lock = None
         self._search = None
+        self._neck_hold = None  # the head may have been moved meanwhile: hold where it is
         if mode == 'idle':
             self.level = 'idle'
             return self._hold(now, 'mode idle', always_stop=True)
@@ -576,6 +577,7 @@ class GazeController:
         self.last_point_time = now
         self.last_input_time = now
         self._search = None
+        self._neck_hold = None
         self.last_point_stamp = stamp
         if self.mode == 'idle':
             self.level = 'idle'
