@@ -17,7 +17,6 @@ demo still writes what it recorded and exits with status 1.
 import argparse
 from datetime import datetime, timezone
 import json
-import math
 import os
 from pathlib import Path
 import platform
@@ -205,26 +204,15 @@ def _bar(fraction, width=30):
     return '#' * n + '-' * (width - n)
 
 
-#: The approach target stands 35 deg to the left, outside both cameras' view (+-29.7 deg) at
-#: the home pose. Paper 002's experiment starts with the target 20 deg from the head, i.e. the
-#: neck turned 15 deg toward it; the demo does the same before asking for the approach.
-APPROACH_NECK_PAN = math.radians(15.0)
+def _start_approach(client, recorder, term, timeout=30.0):
+    """Wait until the target is seen, then call ``gaze_controller/approach``.
 
-
-def _start_approach(client, recorder, term, timeout=20.0):
-    """Turn the neck toward the approach target, wait until it is seen, call approach."""
+    The approach target stands 35 deg to the left, outside both cameras' view (+-29.7 deg) at
+    the home pose: the gaze controller's eye search finds it first.
+    """
     from std_srvs.srv import Trigger
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-    pub = client.node.create_publisher(JointTrajectory, '/head_controller/joint_trajectory', 10)
     deadline = time.monotonic() + timeout
-    while pub.get_subscription_count() < 1 and time.monotonic() < deadline:
-        time.sleep(0.05)
-    msg = JointTrajectory(joint_names=['neck_pan', 'neck_tilt', 'left_eye_pan', 'left_eye_tilt',
-                                       'right_eye_pan', 'right_eye_tilt'])
-    msg.points = [JointTrajectoryPoint(positions=[APPROACH_NECK_PAN, 0.0, 0.0, 0.0, 0.0, 0.0])]
-    pub.publish(msg)
-    term.say(f'[demo] approach: neck turned {math.degrees(APPROACH_NECK_PAN):.0f} deg toward '
-             'the target (as in paper 002)')
+    term.say('[demo] approach: waiting for the eyes to find the target')
     while recorder.counts.get('/target/point', 0) < 1:
         recorder.discover()
         if time.monotonic() > deadline:

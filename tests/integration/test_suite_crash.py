@@ -1,9 +1,8 @@
 """A crash in the middle of an approach: stereo_perception is killed while the base drives.
 
 The approach scenario puts the target 2.2 m away, 35 deg to the left: outside both cameras'
-view (+-29.7 deg) at the home pose. As in paper 002's experiment (the target starts 20 deg from
-the head), the test first turns the neck 15 deg to the left; the gaze controller takes it from
-there. ``target_timeout`` is set short (0.4 s) so the base stops well before its goal.
+view (+-29.7 deg) at the home pose: the gaze controller's eye search finds it from there.
+``target_timeout`` is set short (0.4 s) so the base stops well before its goal.
 
 The base must begin to stop within ``target_timeout`` of the last target point, come to rest
 in the braking time from the speed it had reached (at ``stop_deceleration``) and stay stopped
@@ -24,7 +23,7 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from support.groundtruth import image_errors, true_pixels
 from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 pytestmark = pytest.mark.integration
 
@@ -32,8 +31,6 @@ STILL = 0.02         # m/s: the base counts as stopped below this
 MARGIN = 0.5         # s: the loss check period, late wheel set-points on a loaded machine
 BRAKING_FRACTION = 0.8  # the wheel servos' ramp rounds the braking off below stop_deceleration
 CENTRE = (199.5, 149.5)
-HEAD = ['neck_pan', 'neck_tilt', 'left_eye_pan', 'left_eye_tilt', 'right_eye_pan',
-        'right_eye_tilt']
 
 
 def sec(stamp):
@@ -62,12 +59,6 @@ def speeds(t, xy):
     return t[1:][keep], v
 
 
-def look_left(neck_pan):
-    """A head command: the neck turned by ``neck_pan`` (rad), eyes and tilt at home."""
-    msg = JointTrajectory(joint_names=HEAD)
-    msg.points = [JointTrajectoryPoint(positions=[neck_pan, 0.0, 0.0, 0.0, 0.0, 0.0])]
-    return msg
-
 
 def test_base_stops_when_perception_dies_and_tracking_resumes_after_restart():
     domain = new_domain_id()
@@ -91,9 +82,6 @@ def test_base_stops_when_perception_dies_and_tracking_resumes_after_restart():
         for rec in (clock, robot, target, joints, points, commands):
             probe.wait_for_publishers(rec, timeout=40.0)
         clock.wait(1, timeout=40.0)
-        head = probe.publisher(JointTrajectory, 'head_controller/joint_trajectory')
-        probe.wait_for_subscribers(head, 1)
-        head.publish(look_left(math.radians(15.0)))
         points.wait(3, timeout=40.0)
         timeout = parameter(probe, 'gaze_controller', 'target_timeout')
         decel = parameter(probe, 'base_driver', 'stop_deceleration')
