@@ -97,8 +97,9 @@ def test_recording_opens_with_a_standard_reader(crashed_demo):
                 '/joint_states': 'sensor_msgs/msg/JointState',
                 '/target/point': 'geometry_msgs/msg/PointStamped',
                 '/head_controller/joint_trajectory': 'trajectory_msgs/msg/JointTrajectory',
-                '/wheel_controller/joint_trajectory': 'trajectory_msgs/msg/JointTrajectory',
-                '/base_driver/goal': 'geometry_msgs/msg/PoseStamped'}
+                '/wheel_controller/joint_trajectory': 'trajectory_msgs/msg/JointTrajectory'}
+    # The static scenario needs no base motion, and base goals are sent only while the base
+    # must move: the base commands here are the wheel set-points.
     for topic, type_name in expected.items():
         assert types.get(topic) == type_name, topic
         assert counts.get(topic, 0) > 5, (topic, counts.get(topic))
