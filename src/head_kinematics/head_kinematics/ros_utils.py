@@ -13,6 +13,7 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
@@ -297,6 +298,11 @@ def run_node(node_factory, args=None):
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy_impl.RCLError:
+        # Ctrl-C shuts the context down while a callback may still be publishing; that
+        # callback then fails with "context is invalid". Only then is the error expected.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             node.destroy_node()
