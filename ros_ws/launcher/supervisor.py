@@ -35,7 +35,11 @@ except (OSError, AttributeError):  # not Linux: children simply outlive a killed
 
 
 def _child_setup():
-    # Runs in the forked child before exec: die with the supervising thread.
+    # Runs in the forked child before exec. A launcher started in the background by a
+    # non-interactive shell inherits SIGINT ignored, and so would its children: Python then
+    # never raises KeyboardInterrupt and the SIGINT stop would not work. Restore the default.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+    # Die with the supervising thread.
     if _prctl is not None:
         _prctl(PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
 

@@ -60,6 +60,11 @@ def executable_path(package, executable):
     return path
 
 
+def _default_sigint():
+    # A test run started in the background inherits SIGINT ignored; the node must see it.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def _format_value(value):
     if isinstance(value, bool):
         return 'true' if value else 'false'
@@ -92,7 +97,8 @@ class NodeProcess:
         self.log_path = LOG_DIR / f'{self.name}_{domain_id}_{os.getpid()}.log'
         self._log = open(self.log_path, 'w')
         self.proc = subprocess.Popen(cmd, env=ros_env(domain_id, env), stdout=self._log,
-                                     stderr=subprocess.STDOUT, start_new_session=True)
+                                     stderr=subprocess.STDOUT, start_new_session=True,
+                                     preexec_fn=_default_sigint)
 
     def alive(self):
         """True while the process runs."""
