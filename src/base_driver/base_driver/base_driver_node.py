@@ -2,13 +2,13 @@
 ``joint_states`` to ``odom``. The logic is :class:`base_driver.driver.BaseDriverCore`."""
 
 import re
-import time
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from head_kinematics.description import ALL_JOINTS, load_description, WHEEL_JOINTS
 from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter,
                                        ParameterValueError, parse_joint_state, run_node,
-                                       SENSOR_PUB_QOS, SENSOR_SUB_QOS, stamp_to_sec)
+                                       SENSOR_PUB_QOS, SENSOR_SUB_QOS, stamp_to_sec,
+                                       ThrottledWarnings)
 from nav_msgs.msg import Odometry as OdometryMsg
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -132,7 +132,9 @@ class BaseDriverNode(Node):
         else:
             self.create_subscription(Twist, 'cmd_vel', self._on_twist, COMMAND_QOS)
         self.create_timer(1.0 / rate, self._on_timer)
-        self._warned = {}
+        # One kind of problem is the text without its numbers.
+        self._warnings = ThrottledWarnings(
+            self.get_logger(), kind_of=lambda text: re.sub(r'[-+]?[0-9][0-9.e+-]*', '#', text))
         self.get_logger().info(
             f'base_driver ready: {rate:g} Hz set-points, cmd_vel as '
             f'{"TwistStamped" if stamped else "Twist"}, frames {self.odom_frame} -> '
@@ -142,13 +144,7 @@ class BaseDriverNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _warn(self, text, period=1.0):
-        # Throttled per kind of problem (the text without its numbers), so that one kind of bad
-        # input does not hide another.
-        key = re.sub(r'[-+]?[0-9][0-9.e+-]*', '#', text)
-        now = time.monotonic()
-        if now - self._warned.get(key, -period) >= period:
-            self._warned[key] = now
-            self.get_logger().warn(text)
+        self._warnings.warn(text, period=period)
 
     # -- inputs ------------------------------------------------------------------------------
 

@@ -19,7 +19,6 @@ Thin wrapper around :class:`gaze_controller.controller.GazeController` (topics o
 """
 
 import math
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -35,7 +34,8 @@ from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
 from head_kinematics.ros_utils import (check_parameter_value, COMMAND_QOS, declare_parameter,
                                        ParameterValueError, parse_joint_state, run_node,
-                                       SENSOR_SUB_QOS, sec_to_stamp, stamp_to_sec)
+                                       SENSOR_SUB_QOS, sec_to_stamp, stamp_to_sec,
+                                       ThrottledWarnings)
 from head_kinematics.transforms import quaternion_xyzw_from_matrix, rot_z
 
 from .controller import CONTROLLER_PARAMETERS, GazeController, MODES
@@ -55,7 +55,9 @@ class GazeControllerNode(Node):
         strategies = load_strategies()
         self._specs = {}
         self._rules = {}
-        self._warned = {}
+        # One kind of problem is the text before its first colon.
+        self._warnings = ThrottledWarnings(self.get_logger(), _THROTTLE,
+                                           kind_of=lambda text: text.split(':', 1)[0])
         params = {
             'mode': self._declare('mode', 'track', 'track: in-situ tracking (the base only '
                                   'rotates); approach: face the target, drive, stop '
@@ -176,13 +178,7 @@ class GazeControllerNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _warn(self, text):
-        """A warning throttled per kind (the text before its first colon), not per call site:
-        one noisy input must not hide another."""
-        kind = text.split(':', 1)[0]
-        now = time.monotonic()
-        if now - self._warned.get(kind, -math.inf) >= _THROTTLE:
-            self._warned[kind] = now
-            self.get_logger().warning(text)
+        self._warnings.warn(text)
 
     def _on_joint_state(self, msg):
         try:

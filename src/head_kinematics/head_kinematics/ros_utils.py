@@ -8,6 +8,7 @@ import array
 import math
 import os
 import sys
+import time
 
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -32,6 +33,7 @@ __all__ = [
     'stamp_problem',
     'pose_stamped_from_transform',
     'point_stamped',
+    'ThrottledWarnings',
     'run_node',
 ]
 
@@ -277,6 +279,33 @@ def point_stamped(point, stamp, frame_id):
     msg.header.frame_id = frame_id
     msg.point.x, msg.point.y, msg.point.z = (float(v) for v in point)
     return msg
+
+
+class ThrottledWarnings:
+    """Warnings throttled per kind of problem rather than per call site (as rclpy's
+    ``throttle_duration_sec`` is), so that one flood of bad input does not hide another.
+
+    ``kind_of(text)`` names the kind of a warning (the text itself by default); ``warn`` may
+    also be given the kind and the period (s) explicitly.
+    """
+
+    def __init__(self, logger, period=2.0, kind_of=None, max_kinds=1000):
+        self._logger = logger
+        self._period = period
+        self._kind_of = kind_of or (lambda text: text)
+        self._max_kinds = max_kinds
+        self._last = {}
+
+    def warn(self, text, kind=None, period=None):
+        """Log ``text`` as a warning unless its kind was logged less than ``period`` s ago."""
+        kind = self._kind_of(text) if kind is None else kind
+        period = self._period if period is None else period
+        now = time.monotonic()
+        if now - self._last.get(kind, -math.inf) >= period:
+            if len(self._last) > self._max_kinds:  # a flood of distinct kinds: start afresh
+                self._last.clear()
+            self._last[kind] = now
+            self._logger.warning(text)
 
 
 def run_node(node_factory, args=None):

@@ -26,7 +26,7 @@ from trajectory_msgs.msg import JointTrajectory
 from head_kinematics.description import HEAD_JOINTS, WHEEL_JOINTS
 from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter, image_from_array,
                                        ParameterValueError, parse_trajectory_point, run_node,
-                                       SENSOR_PUB_QOS, sec_to_stamp)
+                                       SENSOR_PUB_QOS, sec_to_stamp, ThrottledWarnings)
 
 from .scenarios import SCENARIOS
 from .simulation import Pacer, RateMeter, Simulation
@@ -51,7 +51,7 @@ class SimBridgeNode(Node):
         self._pacer = Pacer(p['real_time_factor'])
         self._meter = RateMeter(window=max(2.0, self.stats_period))
         self._inbox = deque()
-        self._last_warning = {}
+        self._warnings = ThrottledWarnings(self.get_logger(), _THROTTLE)
 
         self._pub_clock = self.create_publisher(
             Clock, 'clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
@@ -165,13 +165,7 @@ class SimBridgeNode(Node):
 
     def _warn(self, text, key=None):
         """A warning throttled per reason (``key``, the text by default), not per call site."""
-        key = text if key is None else key
-        now = time.monotonic()
-        if now - self._last_warning.get(key, -math.inf) >= _THROTTLE:
-            if len(self._last_warning) > 1000:  # a flood of distinct texts: start afresh
-                self._last_warning.clear()
-            self._last_warning[key] = now
-            self.get_logger().warning(text)
+        self._warnings.warn(text, kind=key)
 
     def _on_head_command(self, msg):
         try:
