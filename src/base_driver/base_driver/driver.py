@@ -56,6 +56,8 @@ set-points brake to rest and hold, goals and cmd_vel are refused until readings 
 from dataclasses import dataclass, field
 import math
 
+from head_kinematics.stamps import stamp_problem
+
 from .odometry import arc_step, Odometry, yaw_from_quaternion
 from .profile import (clamp_twist, RateEstimator, rotate_then_drive_step, Step, stop_step,
                       velocity_step)
@@ -226,12 +228,10 @@ class BaseDriverCore:
         """
         self._clock(now)
         s = self.settings
-        if stamp <= 0.0:
-            return 'zero stamp'
-        if stamp > now + s.max_future_stamp:
-            return f'stamp {stamp - now:.3f} s in the future'
-        if stamp < now - s.joint_state_timeout:
-            return f'stamp {now - stamp:.3f} s old (joint_state_timeout {s.joint_state_timeout} s)'
+        problem = stamp_problem(stamp, now, s.joint_state_timeout, s.max_future_stamp,
+                                'joint_state_timeout')
+        if problem:
+            return problem
         if not all(math.isfinite(v) for v in (left, right)):
             return 'non-finite wheel position'
         if self.odometry.initialized and stamp > self.odometry.stamp:
@@ -280,12 +280,9 @@ class BaseDriverCore:
         refusal = self._refusal(now)
         if refusal:
             return False, refusal
-        if stamp <= 0.0:
-            return False, 'zero stamp'
-        if stamp > now + s.max_future_stamp:
-            return False, f'stamp {stamp - now:.3f} s in the future'
-        if stamp < now - s.goal_max_age:
-            return False, f'stamp {now - stamp:.3f} s old (goal_max_age {s.goal_max_age} s)'
+        problem = stamp_problem(stamp, now, s.goal_max_age, s.max_future_stamp, 'goal_max_age')
+        if problem:
+            return False, problem
         at_stamp = self.odometry.pose_at(stamp)
         if at_stamp is None:
             return False, 'stamp before the odometry history'
@@ -342,10 +339,10 @@ class BaseDriverCore:
             return False, refusal
         if stamp is None or stamp == 0.0:
             stamp = now
-        if stamp > now + s.max_future_stamp:
-            return False, f'stamp {stamp - now:.3f} s in the future'
-        if stamp < now - s.cmd_vel_timeout:
-            return False, f'stamp {now - stamp:.3f} s old (cmd_vel_timeout {s.cmd_vel_timeout} s)'
+        problem = stamp_problem(stamp, now, s.cmd_vel_timeout, s.max_future_stamp,
+                                'cmd_vel_timeout')
+        if problem:
+            return False, problem
         vx, wz = values[0], values[5]
         lin, ang, clamped = clamp_twist(vx, wz, self.limits, self.drive, self.wheel_max_velocity)
         self._cancel(VELOCITY)

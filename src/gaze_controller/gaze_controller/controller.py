@@ -38,6 +38,7 @@ import numpy as np
 
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS, WHEEL_JOINTS
 from head_kinematics.joint_buffer import JointBuffer
+from head_kinematics.stamps import stamp_problem
 
 from .geometry import HeadGeometry
 from .strategy import BaseState, make_strategy, ParameterSpec
@@ -539,13 +540,7 @@ class GazeController:
 
     def stamp_problem(self, stamp, now):
         """Why a stamp (s) is unusable at node time ``now`` (s), or None."""
-        if stamp <= 0.0:
-            return 'zero stamp'
-        if stamp > now + self.cfg.max_stamp_future:
-            return f'stamp {stamp - now:.3f} s in the future'
-        if stamp < now - self.cfg.max_stamp_age:
-            return f'stamp {now - stamp:.3f} s old'
-        return None
+        return stamp_problem(stamp, now, self.cfg.max_stamp_age, self.cfg.max_stamp_future)
 
     def on_target(self, stamp, point_base, now):
         """A target point (3,) in base_link (m) seen at ``stamp``: one gaze cycle.

@@ -18,6 +18,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_i
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
+from .stamps import stamp_problem  # noqa: F401  (re-exported: the nodes' stamp check)
+
 __all__ = [
     'ParameterValueError',
     'declare_parameter',
@@ -242,18 +244,6 @@ def parse_trajectory_point(msg, known_names):
                             not np.all(np.isfinite(np.asarray(values, dtype=float)))):
             raise ValueError(f'bad {field}')
     return {n: float(p) for n, p in zip(names, pos)}
-
-
-def stamp_problem(stamp_sec, now_sec, max_past, max_future):
-    """A reason string if a stamp lies more than ``max_past`` s before or ``max_future`` after
-    ``now_sec``, else ``None``. A zero stamp is always a problem."""
-    if stamp_sec <= 0.0:
-        return 'zero stamp'
-    if stamp_sec > now_sec + max_future:
-        return f'stamp {stamp_sec - now_sec:.3f} s in the future'
-    if stamp_sec < now_sec - max_past:
-        return f'stamp {now_sec - stamp_sec:.3f} s in the past'
-    return None
 
 
 def pose_stamped_from_transform(A2B, stamp, frame_id):
