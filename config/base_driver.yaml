@@ -1,9 +1,10 @@
 # base_driver: base goals and cmd_vel to absolute wheel set-points; wheel joint_states to odom.
 # Wheel geometry and servo limits come from config/robot.yaml (never repeated here); the speed
 # and acceleration limits below must fit them (the node refuses to start otherwise).
-# max_linear_velocity and stop_deceleration default to what the wheels allow (0.9975 m/s and
-# 3.75 m/s^2 at the rim on the reference robot: a stop from 0.5 m/s takes 0.13 s, 3.3 cm);
-# set them here only to go below that.
+# max_linear_velocity defaults to what the wheels allow (0.9975 m/s on the reference robot) and
+# stop_deceleration to 90 % of their ramp (3.375 of 3.75 m/s^2 at the rim: a stop from 0.5 m/s
+# takes 0.15 s, 3.7 cm; the rest is the wheel servo's to correct its tracking with). Set them
+# here only to go below that.
 base_driver:
   ros__parameters:
     use_sim_time: true
@@ -14,7 +15,9 @@ base_driver:
     linear_acceleration: 1.0      # m/s^2, goals and cmd_vel
     max_yaw_rate: 1.5             # rad/s (86 deg/s)
     yaw_acceleration: 2.5         # rad/s^2; with linear_acceleration at most the wheel limit
-    cmd_vel_timeout: 0.5          # s of cmd_vel silence, then the base stops
+    cmd_vel_timeout: 0.5          # s: the longest a cmd_vel is obeyed
+    stop_by_cmd_vel_timeout: true  # at rest by then (braking starts speed/stop_deceleration
+                                  # before it); false: braking starts at the timeout
     joint_state_timeout: 0.5      # s; older joint_states: the base stops (watchdog)
     max_goal_distance: 5.0        # m
     goal_max_age: 1.0             # s; older goal stamps are refused

@@ -9,6 +9,7 @@ cameras at 1 Hz only: nothing here looks at images. Waits are in simulated time.
 import math
 import time
 
+from base_driver.diff_drive import default_stop_deceleration
 from geometry_msgs.msg import PoseStamped, Twist
 from head_kinematics.description import ALL_JOINTS, load_description, WHEEL_JOINTS
 from head_kinematics.ros_utils import sec_to_stamp, stamp_to_sec
@@ -29,8 +30,7 @@ with open(CONFIG / 'base_driver.yaml', encoding='utf-8') as _f:
     PARAMS = yaml.safe_load(_f)['base_driver']['ros__parameters']
 # Parameters the checks below depend on, as the node runs them (file, else node default).
 CMD_VEL_TIMEOUT = PARAMS.get('cmd_vel_timeout', 0.5)
-STOP_DECELERATION = PARAMS.get('stop_deceleration',
-                               BASE.wheel_max_acceleration * 0.5 * BASE.wheel_diameter)
+STOP_DECELERATION = PARAMS.get('stop_deceleration', default_stop_deceleration(BASE))
 MAX_GOAL_DISTANCE = PARAMS.get('max_goal_distance', 5.0)
 STREAM_TIMEOUT = PARAMS.get('goal_stream_timeout', 0.3)
 COMMAND_RATE = PARAMS.get('command_rate', 50.0)
@@ -354,17 +354,17 @@ def test_odometry_follows_the_ground_truth_over_5m_with_turns(rig):
 
 
 def test_cmd_vel_then_silence_stops_the_robot(rig):
-    """cmd_vel at 0.5 m/s, then silence: the base holds the speed for cmd_vel_timeout, brakes on
-    its wheels and is at rest (ground truth) within what each stage of the stop takes.
+    """cmd_vel at 0.5 m/s, then silence: the base holds the speed until it must brake to be at
+    rest when the command expires (cmd_vel_timeout), brakes on its wheels and is at rest
+    (ground truth) within 0.6 s of the last cmd_vel.
 
-    Asked for is rest within 0.6 s of the last cmd_vel. With cmd_vel_timeout = 0.5 s that needs
-    0.5 m/s braked within 0.1 s, 5 m/s^2; this robot's wheels skid above ~4 m/s^2 (see
-    base.wheel_max_acceleration in config/robot.yaml), so at its wheel ramp it cannot be at rest
-    before timeout + speed / ramp (0.63 s), however fast the rest of the chain. The bound below
-    adds what the chain takes and the test prints what it measured.
+    The wheel servo follows the streamed set-points (positions with rates, due at stamp +
+    time_from_start), so what is left after the commanded rest at cmd_vel_timeout is message
+    delivery and the clock's steps.
     """
     speed = 0.5
     rim_acceleration = BASE.wheel_max_acceleration * 0.5 * BASE.wheel_diameter
+    stop_time = speed / STOP_DECELERATION
     rig.wait_still()
     msg = Twist()
     msg.linear.x = speed
@@ -379,22 +379,19 @@ def test_cmd_vel_then_silence_stops_the_robot(rig):
     xy = np.array([(m.pose.position.x, m.pose.position.y) for m in poses])
     v = np.hypot(*np.gradient(xy, t, axis=0).T)
     assert np.interp(last, t, v) == pytest.approx(speed, abs=0.02)   # it did run at 0.5 m/s
-    # Not before the timeout: the command holds for cmd_vel_timeout of silence.
-    assert np.interp(last + 0.8 * CMD_VEL_TIMEOUT, t, v) == pytest.approx(speed, abs=0.02)
-    # The stop: noticed on the next control tick, braked at stop_deceleration; the wheel servo
-    # trails its set-points by speed^2 / (2 ramp) and so reaches the last one speed / (2 ramp)
-    # later; clock steps and message delivery between the processes.
-    bound = (CMD_VEL_TIMEOUT + 1.0 / COMMAND_RATE + speed / STOP_DECELERATION +
-             speed / (2.0 * rim_acceleration) + DELIVERY)
+    # The command holds until the stop must begin (counted from its arrival, which is up to
+    # DELIVERY after `last`).
+    brake_at = last + CMD_VEL_TIMEOUT - stop_time
+    assert np.interp(brake_at - 0.02, t, v) == pytest.approx(speed, abs=0.02)
     moving = t[(t > last) & (v > 0.01)]
     stopped_at = moving.max() - last
+    bound = CMD_VEL_TIMEOUT + 0.1     # 0.6 s with the reference parameters
     print(f'cmd_vel {speed} m/s: at rest {stopped_at:.3f} s after the last command (bound '
-          f'{bound:.3f} s; at the wheel ramp no sooner than '
-          f'{CMD_VEL_TIMEOUT + speed / rim_acceleration:.3f} s)')
+          f'{bound:.3f} s; braking {stop_time:.3f} s)')
     assert stopped_at <= bound
     # It stopped on its wheels: over the stop the ground truth went as far as the wheels rolled
     # (no skid), and it never braked harder than the wheels can.
-    t_brake = last + 0.8 * CMD_VEL_TIMEOUT
+    t_brake = brake_at - 0.05
     joints = [m for m in rig.joints.snapshot()[-1500:] if stamp_to_sec(m.header.stamp) > t_brake]
     first = at_stamp(rig.truth, joints[0].header.stamp)
     wheels = [[m.position[m.name.index(n)] for n in WHEEL_JOINTS] for m in (joints[0], joints[-1])]

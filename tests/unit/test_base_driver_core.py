@@ -4,6 +4,7 @@ The wheels here follow the set-points with a first-order lag (time constant 0.1 
 the driver measures trails what it commands, as on the real servos.
 """
 
+import dataclasses
 import math
 
 from base_driver.diff_drive import DiffDrive, limits_from_base, MotionLimits
@@ -26,8 +27,8 @@ LAG = 0.1            # wheel time constant, s
 class Rig:
     """A driver, lagging ideal wheels (no slip) and the true base pose they roll."""
 
-    def __init__(self, t0=100.0):
-        self.core = BaseDriverCore(DRIVE, LIMITS, BASE.wheel_max_velocity, SETTINGS)
+    def __init__(self, t0=100.0, settings=SETTINGS):
+        self.core = BaseDriverCore(DRIVE, LIMITS, BASE.wheel_max_velocity, settings)
         self.t = t0
         self.wheels = np.array([3.0, -1.0])      # wheels need not start at zero
         self.setpoints = self.wheels.copy()
@@ -155,8 +156,16 @@ def test_zero_goal_stops_and_holds():
     assert rig.pose[0] < 3.0 - 0.5
 
 
-def test_cmd_vel_runs_then_stops_after_the_timeout():
-    rig = Rig()
+# The stop from 0.5 m/s at stop_deceleration, s.
+STOP_TIME = 0.5 / LIMITS.stop_deceleration
+AT_REST_BY_TIMEOUT = [True, False]
+MODE_IDS = ['at rest by the timeout', 'braking from the timeout']
+
+
+@pytest.mark.parametrize('by_timeout', AT_REST_BY_TIMEOUT, ids=MODE_IDS)
+def test_cmd_vel_runs_then_stops_by_or_after_the_timeout(by_timeout):
+    settings = dataclasses.replace(SETTINGS, stop_by_cmd_vel_timeout=by_timeout)
+    rig = Rig(settings=settings)
     sent = []
 
     def command(r):
@@ -170,18 +179,26 @@ def test_cmd_vel_runs_then_stops_after_the_timeout():
     c = np.array(rig.commands)
     last = sent[-1]
     moving = c[c[:, 3] != 0.0, 0]
-    stop_time = 0.5 / LIMITS.stop_deceleration
-    assert moving.max() <= last + SETTINGS.cmd_vel_timeout + stop_time + TICK
-    assert moving.max() >= last + SETTINGS.cmd_vel_timeout   # not before the timeout
+    full_speed = c[(c[:, 0] > last) & np.isclose(c[:, 3], 0.5), 0]
+    # Braking starts within a tick of its instant and lasts the stop's time.
+    brake_at = last + settings.cmd_vel_timeout - (STOP_TIME if by_timeout else 0.0)
+    assert brake_at - TICK - 1e-9 <= full_speed.max() <= brake_at + 1e-9
+    assert moving.max() <= brake_at + STOP_TIME + 1e-9
+    if by_timeout:      # at rest when the command expires: the last tick moving is before it
+        assert moving.max() < last + settings.cmd_vel_timeout
     assert rig.core.mode == IDLE
+    # The published set-points (one period ahead) hold still from then on.
+    held = np.array([cmd[1:3] for cmd in rig.commands if cmd[0] >= moving.max() + TICK])
+    assert len(held) > 10 and np.ptp(held, axis=0).max() == 0.0
 
 
-
+@pytest.mark.parametrize('by_timeout', AT_REST_BY_TIMEOUT, ids=MODE_IDS)
 @pytest.mark.parametrize('age', [None, 0.2], ids=['Twist', 'TwistStamped 0.2 s old'])
-def test_cmd_vel_timeout_counts_from_arrival_or_stamp(age):
+def test_cmd_vel_timeout_counts_from_arrival_or_stamp(age, by_timeout):
     # The silence counts from when a Twist arrived (node clock) or from a TwistStamped's
-    # stamp; braking begins on the first control tick after it is over, not a tick later.
-    rig = Rig()
+    # stamp; braking begins on the first control tick after its instant, not a tick later.
+    settings = dataclasses.replace(SETTINGS, stop_by_cmd_vel_timeout=by_timeout)
+    rig = Rig(settings=settings)
     stamps = []
 
     def command(r):
@@ -193,11 +210,42 @@ def test_cmd_vel_timeout_counts_from_arrival_or_stamp(age):
     rig.run(1.1, every_tick=command)
     rig.run(1.0)
     c = np.array(rig.commands)
-    silence = stamps[-1] + SETTINGS.cmd_vel_timeout
-    held = c[(c[:, 0] > stamps[-1]) & (c[:, 0] <= silence + 1e-9), 3]
-    assert len(held) >= 5 and np.allclose(held, 0.5)
+    brake_at = stamps[-1] + settings.cmd_vel_timeout - (STOP_TIME if by_timeout else 0.0)
+    held = c[(c[:, 0] > stamps[-1]) & (c[:, 0] <= brake_at + 1e-9), 3]
+    assert len(held) >= 2 and np.allclose(held, 0.5)
     braking = c[(c[:, 0] > stamps[-1]) & (c[:, 3] < 0.5 - 1e-9), 0]
-    assert silence < braking.min() <= silence + TICK + 1e-9
+    assert brake_at < braking.min() <= brake_at + TICK + 1e-9
+
+
+def test_cmd_vel_too_sparse_to_keep_the_speed_warns_and_is_obeyed():
+    # Every 0.45 s: within cmd_vel_timeout, but later than the braking that has the base at rest
+    # by then begins. Each command is obeyed from wherever the braking got, with a warning.
+    rig = Rig()
+    warnings = []
+
+    def command(r):
+        if r.t < 102.0 and round((r.t - 100.1) / 0.44, 6).is_integer():
+            assert r.core.on_cmd_vel(r.t, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0))[0]
+
+    tick = rig.core.tick
+
+    def recorded_tick(now):
+        out = tick(now)
+        if out is not None:
+            warnings.extend(text for level, text in out.events if level == 'warn')
+        return out
+
+    rig.core.tick = recorded_tick
+    rig.run(2.5, every_tick=command)
+    assert warnings and all('publish cmd_vel more often' in w for w in warnings)
+    assert 'every 0.37 s at least' in warnings[0]
+    assert rig.core.mode == IDLE and rig.core.linear == 0.0
+    # A stream fast enough raises none.
+    rig = Rig()
+    rig.core.tick = recorded_tick
+    warnings.clear()
+    rig.run(1.0, every_tick=lambda r: r.core.on_cmd_vel(r.t, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    assert warnings == []
 
 
 def test_published_set_points_are_the_motion_one_command_period_ahead():

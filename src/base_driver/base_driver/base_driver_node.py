@@ -15,7 +15,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from .diff_drive import check_limits, DiffDrive, limits_from_base, MotionLimits
+from .diff_drive import (check_limits, default_stop_deceleration, DiffDrive, limits_from_base,
+                         MotionLimits)
 from .driver import BaseDriverCore, DriverSettings, parse_goal
 from .odometry import quaternion_from_yaw
 
@@ -56,7 +57,7 @@ class BaseDriverNode(Node):
             yaw_acceleration=limit('yaw_acceleration', 'yaw_acceleration', 2.5,
                                    'Turn acceleration of goals and cmd_vel'),
             stop_deceleration=limit(
-                'stop_deceleration', 'stop_deceleration', bounds['stop_deceleration'][0],
+                'stop_deceleration', 'stop_deceleration', default_stop_deceleration(base),
                 'Braking of the faster wheel rim on a stop goal, a cmd_vel timeout or stale '
                 'joint_states'))
         try:
@@ -67,8 +68,13 @@ class BaseDriverNode(Node):
             base_frame=self.base_frame,
             command_period=1.0 / rate,
             cmd_vel_timeout=param('cmd_vel_timeout', 0.5,
-                                  'Silence on cmd_vel after which the base stops', unit='s',
+                                  'Longest a cmd_vel is obeyed: the base stops this long '
+                                  'after the last one', unit='s',
                                   min_value=0.01, max_value=10.0),
+            stop_by_cmd_vel_timeout=param(
+                'stop_by_cmd_vel_timeout', True,
+                'true: at rest cmd_vel_timeout after the last cmd_vel (braking begins just '
+                'early enough); false: braking begins then (as diff_drive_controller)'),
             joint_state_timeout=param(
                 'joint_state_timeout', 0.5,
                 'Age of the newest joint_states after which the base stops (watchdog)',
@@ -203,17 +209,19 @@ class BaseDriverNode(Node):
     # -- outputs -----------------------------------------------------------------------------
 
     def _on_timer(self):
-        out = self.core.tick(self._now())
+        # The set-points are for one period after the tick's instant: stamped with it.
+        tick = self.get_clock().now()
+        out = self.core.tick(tick.nanoseconds * 1e-9)
         if out is None:
             self._warn('no joint_states yet: not commanding the wheels', 5.0)
             return
         for level, text in out.events:
             if level == 'warn':
-                self.get_logger().warn(text)
+                self._warn(text)
             else:
                 self.get_logger().info(text)
         msg = JointTrajectory()
-        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.header.stamp = tick.to_msg()
         msg.joint_names = list(WHEEL_JOINTS)
         msg.points = [JointTrajectoryPoint(positions=list(out.setpoints),
                                            velocities=list(out.rates),

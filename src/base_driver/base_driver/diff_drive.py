@@ -17,7 +17,9 @@ import math
 __all__ = [
     'DiffDrive',
     'MotionLimits',
+    'STOP_DECELERATION_SHARE',
     'check_limits',
+    'default_stop_deceleration',
     'limits_from_base',
 ]
 
@@ -127,6 +129,18 @@ class MotionLimits:
         for name in ('linear_velocity', 'linear_acceleration', 'yaw_rate', 'yaw_acceleration',
                      'stop_deceleration'):
             _check_positive(name, getattr(self, name))
+
+
+#: Share of the wheels' acceleration limit a stop uses by default: a servo following a stream
+#: that brakes at its very limit has nothing left to correct its tracking error with, and runs
+#: past the stop and back (by about 1 mm on the reference robot); 10 % keeps it within 0.1 mm.
+STOP_DECELERATION_SHARE = 0.9
+
+
+def default_stop_deceleration(base):
+    """The default ``stop_deceleration`` (m/s^2): :data:`STOP_DECELERATION_SHARE` of the rim
+    acceleration the wheels allow."""
+    return STOP_DECELERATION_SHARE * limits_from_base(base)['stop_deceleration'][0]
 
 
 def limits_from_base(base):

@@ -39,9 +39,14 @@ Goal semantics (``base_driver/goal``, geometry_msgs/PoseStamped)
   there is no fresh ``joint_states``.
 
 cmd_vel: the newest source wins. A valid cmd_vel cancels a goal and the base ramps to the
-commanded twist within the acceleration limits; a goal cancels velocity mode. The command holds
-for ``cmd_vel_timeout`` after the last one arrived (or after its stamp, for TwistStamped); from
-that instant the base brakes at ``stop_deceleration``.
+commanded twist within the acceleration limits; a goal cancels velocity mode. A command is
+obeyed for ``cmd_vel_timeout`` at most, counted from when it arrived (or from its stamp, for
+TwistStamped). With ``stop_by_cmd_vel_timeout`` (the default) the base is at rest by then: it
+brakes at ``stop_deceleration`` from the instant that leaves just the time the stop takes
+(speed / deceleration; 0.13 s from 0.5 m/s on the reference robot), so a stream of commands
+must come faster than ``cmd_vel_timeout`` minus that (a later one is obeyed, with a warning, from
+wherever the braking got). Without it the braking starts at ``cmd_vel_timeout``, as ros2_control's
+diff_drive_controller does, and the base rolls on for the stop's time and distance.
 
 Set-points: each tick's set-points are where the commanded motion puts the wheels one
 ``command_period`` later (the trajectory point's ``time_from_start``), with the wheel rates of
@@ -94,6 +99,8 @@ class DriverSettings:
 
     base_frame: str = 'base_link'
     cmd_vel_timeout: float = 0.5
+    #: True: at rest ``cmd_vel_timeout`` after the last cmd_vel; False: braking starts then.
+    stop_by_cmd_vel_timeout: bool = True
     joint_state_timeout: float = 0.5
     max_goal_distance: float = 5.0
     goal_max_age: float = 1.0
@@ -202,6 +209,8 @@ class BaseDriverCore:
         self.target = None
         self.velocity_target = (0.0, 0.0)
         self.last_cmd_time = None
+        #: Deadline (s) of the cmd_vel whose silence the base is braking for, else None.
+        self._silence_deadline = None
         self.stale = False
         self._last_tick = None
         #: (rate rad/s, heading rad, at time s) of the moving goal heading being followed,
@@ -315,6 +324,7 @@ class BaseDriverCore:
                 math.hypot(a[1] - b[1], a[2] - b[2]) <= self.settings.goal_distance_deadband)
 
     def _cancel(self, mode):
+        self._silence_deadline = None
         if mode != GOAL:
             self.heading_tracker.clear()
             self.tracking = None
@@ -345,6 +355,15 @@ class BaseDriverCore:
             return False, problem
         vx, wz = values[0], values[5]
         lin, ang, clamped = clamp_twist(vx, wz, self.limits, self.drive, self.wheel_max_velocity)
+        if self.mode == STOP and self._silence_deadline is not None and \
+                stamp <= self._silence_deadline:
+            gap = stamp - self.last_cmd_time
+            self.events.append((
+                'warn', f'cmd_vel came {gap:.3f} s after the previous one, when the base had '
+                        f'begun braking to be at rest within cmd_vel_timeout '
+                        f'({s.cmd_vel_timeout:g} s): publish cmd_vel more often (at '
+                        f'{abs(lin):.2f} m/s, every '
+                        f'{s.cmd_vel_timeout - self._stop_time(lin, ang):.2f} s at least)'))
         self._cancel(VELOCITY)
         self.velocity_target = (lin, ang)
         self.last_cmd_time = stamp
@@ -371,13 +390,19 @@ class BaseDriverCore:
         elif self.stale and not stale:
             events.append(('info', 'joint_states fresh again'))
         self.stale = stale
-        if self.mode == VELOCITY and now > self._cmd_vel_deadline():
-            events.append(('info', f'no cmd_vel for {self.settings.cmd_vel_timeout} s: stopping'))
-            # The command held until its timeout, within this tick: brake from there on.
-            held = min(max(self._cmd_vel_deadline() - (now - dt), 0.0), dt)
+        if self.mode == VELOCITY and now > self._cmd_vel_brake_time():
+            brake = self._cmd_vel_brake_time()
+            timeout = self.settings.cmd_vel_timeout
+            events.append(('info', f'no cmd_vel for {brake - self.last_cmd_time:.3f} s: '
+                                   + (f'braking to be at rest at cmd_vel_timeout ({timeout:g} s)'
+                                      if self.settings.stop_by_cmd_vel_timeout else
+                                      f'cmd_vel_timeout ({timeout:g} s), braking')))
+            # The command held until the brake instant, within this tick: brake from there on.
+            held = min(max(brake - (now - dt), 0.0), dt)
             self._apply(velocity_step(self.linear, self.angular, *self.velocity_target,
                                       self.limits, held))
             self._cancel(STOP)
+            self._silence_deadline = self.last_cmd_time + timeout
             dt -= held
         step = self._step(now, dt)
         self._apply(step)
@@ -388,8 +413,19 @@ class BaseDriverCore:
         setpoints, rates = self._ahead(now)
         return TickOutput(setpoints, rates, events)
 
-    def _cmd_vel_deadline(self):
-        return self.last_cmd_time + self.settings.cmd_vel_timeout
+    def _stop_time(self, *twists):
+        # s a stop at stop_deceleration takes from the fastest of the twists (m/s, rad/s).
+        peaks = [self.drive.max_wheel_rate(lin, ang) for lin, ang in zip(twists[::2],
+                                                                         twists[1::2])]
+        return max(peaks) * self.drive.wheel_radius / self.limits.stop_deceleration
+
+    def _cmd_vel_brake_time(self):
+        # When velocity mode ends: at the timeout, or, to be at rest by then, as long before it
+        # as a stop from the faster of the current and the commanded twist takes.
+        deadline = self.last_cmd_time + self.settings.cmd_vel_timeout
+        if not self.settings.stop_by_cmd_vel_timeout:
+            return deadline
+        return deadline - self._stop_time(self.linear, self.angular, *self.velocity_target)
 
     def _ahead(self, now):
         # Where the motion of the current mode puts the wheels one command period on, and their
@@ -398,7 +434,7 @@ class BaseDriverCore:
         linear, angular = self.linear, self.angular
         ds = dtheta = 0.0
         if self.mode == VELOCITY:
-            held = min(max(self._cmd_vel_deadline() - now, 0.0), period)
+            held = min(max(self._cmd_vel_brake_time() - now, 0.0), period)
             step = velocity_step(linear, angular, *self.velocity_target, self.limits, held)
             ds, dtheta, linear, angular = step.ds, step.dtheta, step.linear, step.angular
             if held < period:

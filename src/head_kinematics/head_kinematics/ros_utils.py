@@ -32,6 +32,7 @@ __all__ = [
     'array_from_image',
     'parse_joint_state',
     'parse_trajectory_point',
+    'parse_trajectory_setpoint',
     'stamp_problem',
     'pose_stamped_from_transform',
     'point_stamped',
@@ -221,6 +222,16 @@ def parse_trajectory_point(msg, known_names):
     Only the last point is used (a position target). Names must be known and unique, the
     position array must match them, values must be finite.
     """
+    return parse_trajectory_setpoint(msg, known_names)[0]
+
+
+def parse_trajectory_setpoint(msg, known_names):
+    """``(positions, velocities, time_from_start)`` of a JointTrajectory's last point:
+    ``{name: rad}``, ``{name: rad/s}`` or None when the point has none, and s.
+
+    ``ValueError`` says why the message is bad (see :func:`parse_trajectory_point`; a negative
+    or non-finite ``time_from_start`` too).
+    """
     names = list(msg.joint_names)
     if not names:
         raise ValueError('no joint names')
@@ -243,7 +254,12 @@ def parse_trajectory_point(msg, known_names):
         if len(values) and (len(values) != len(names) or
                             not np.all(np.isfinite(np.asarray(values, dtype=float)))):
             raise ValueError(f'bad {field}')
-    return {n: float(p) for n, p in zip(names, pos)}
+    lead = point.time_from_start.sec + 1e-9 * point.time_from_start.nanosec
+    if lead < 0.0:
+        raise ValueError(f'negative time_from_start {lead:.4g} s')
+    velocities = ({n: float(v) for n, v in zip(names, point.velocities)}
+                  if len(point.velocities) else None)
+    return {n: float(p) for n, p in zip(names, pos)}, velocities, lead
 
 
 def pose_stamped_from_transform(A2B, stamp, frame_id):

@@ -25,8 +25,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from head_kinematics.description import HEAD_JOINTS, WHEEL_JOINTS
 from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter, image_from_array,
-                                       ParameterValueError, parse_trajectory_point, run_node,
-                                       SENSOR_PUB_QOS, sec_to_stamp, ThrottledWarnings)
+                                       ParameterValueError, parse_trajectory_point,
+                                       parse_trajectory_setpoint, run_node,
+                                       SENSOR_PUB_QOS, sec_to_stamp, stamp_to_sec,
+                                       ThrottledWarnings)
 
 from .scenarios import SCENARIOS
 from .simulation import Pacer, RateMeter, Simulation
@@ -183,15 +185,21 @@ class SimBridgeNode(Node):
 
     def _on_wheel_command(self, msg):
         try:
-            targets = parse_trajectory_point(msg, WHEEL_JOINTS)
+            targets, velocities, lead = parse_trajectory_setpoint(msg, WHEEL_JOINTS)
         except ValueError as exc:
             self._warn(f'wheel command dropped: {exc}')
             return
-        self._inbox.append(lambda: self._apply_wheels(targets))
+        stamp = stamp_to_sec(msg.header.stamp)
+        self._inbox.append(lambda: self._apply_wheels(targets, velocities, stamp, lead))
 
-    def _apply_wheels(self, targets):
+    def _apply_wheels(self, targets, velocities, stamp, lead):
+        # A point is due at header.stamp + time_from_start; a zero stamp (or one off the sim
+        # clock by more than a second) means "from now", as a trajectory controller takes it.
+        now = self.sim.time
+        start = stamp if stamp > 0.0 and abs(stamp - now) <= 1.0 else now
         try:
-            self.sim.command_wheels(targets, max_jump=self.wheel_target_window)
+            self.sim.command_wheels(targets, max_jump=self.wheel_target_window,
+                                    velocities=velocities, due=start + lead)
         except ValueError as exc:
             self._warn(f'wheel command dropped: {exc}', key='wheel window')
 

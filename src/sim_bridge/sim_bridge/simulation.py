@@ -130,13 +130,17 @@ class Simulation:
             raise ValueError(f'unknown head joints {unknown}')
         return self.stepper.command(dict(targets), self.time)
 
-    def command_wheels(self, targets, max_jump=math.inf):
+    def command_wheels(self, targets, max_jump=math.inf, velocities=None, due=None):
         """Absolute wheel position targets ``{wheel: rad}``; unnamed wheels keep theirs.
 
+        With ``velocities`` ``{wheel: rad/s}`` and ``due`` (sim time, s) they are streamed
+        set-points: be there, turning at that rate, at ``due`` (see :mod:`sim_bridge.servo`).
         A target more than ``max_jump`` rad from the wheel's angle is refused (``ValueError``)
         and nothing changes.
         """
-        current = self.world.wheel_targets()
+        positions = self.world.wheel_targets()
+        rates = np.zeros(2)
+        mask = [False, False]
         angles = self.wheel_positions()
         for name, value in targets.items():
             if name not in WHEEL_JOINTS:
@@ -147,8 +151,16 @@ class Simulation:
             if abs(value - angles[i]) > max_jump:
                 raise ValueError(f'{name} target {value:.3f} rad is {abs(value - angles[i]):.1f}'
                                  f' rad from the wheel angle (more than {max_jump:g} rad)')
-            current[i] = float(value)
-        self.world.set_wheel_targets(*current)
+            positions[i] = float(value)
+            mask[i] = True
+            if velocities is not None:
+                rate = float(velocities.get(name, 0.0))
+                if not math.isfinite(rate):
+                    raise ValueError(f'wheel velocity of {name} is not finite')
+                rates[i] = rate
+        self.world.set_wheel_setpoints(positions, rates,
+                                       None if velocities is None or due is None else due,
+                                       mask=mask)
 
     def wheel_positions(self):
         """Current wheel angles (rad), (left, right)."""

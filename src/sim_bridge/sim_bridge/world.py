@@ -220,8 +220,7 @@ class SimWorld:
                                     targetVelocity=0.0, force=0.0)
         self._head_q = np.zeros(6)
         self._head_qd = np.zeros(6)
-        self._wheel_target = np.zeros(2)
-        self._servo.reset(np.zeros(2))
+        self._servo.reset()
         self._apply_head()
         self.time = 0.0
         self.set_target_position((1.5, 0.2, 1.25))
@@ -246,7 +245,7 @@ class SimWorld:
     def _physics_step(self, head=None):
         cid = self._cid
         states = pybullet.getJointStates(self._robot, self._wheel_idx, physicsClientId=cid)
-        vel = self._servo.command(self._wheel_target, [st[0] for st in states])
+        vel = self._servo.command([st[0] for st in states], self.time)
         pybullet.setJointMotorControlArray(
             self._robot, self._wheel_idx, pybullet.VELOCITY_CONTROL,
             targetVelocities=[float(v) for v in vel], forces=[self._wheel_torque] * 2,
@@ -291,7 +290,13 @@ class SimWorld:
         target = np.array([left, right], dtype=float)
         if not np.all(np.isfinite(target)):
             raise ValueError(f'wheel targets must be finite, got {(left, right)!r}')
-        self._wheel_target = target
+        self._servo.set_points(target, now=self.time)
+
+    def set_wheel_setpoints(self, positions, velocities, due, mask=(True, True)):
+        """Streamed wheel set-points: be at ``positions`` (rad) turning at ``velocities``
+        (rad/s) at sim time ``due`` (s); wheels where ``mask`` is false keep theirs. See
+        :mod:`sim_bridge.servo`."""
+        self._servo.set_points(positions, velocities, due, now=self.time, mask=mask)
 
     def set_floor_friction(self, mu):
         """Friction coefficient of the floor (1.0 by default); 0 makes the wheels spin freely."""
@@ -301,7 +306,7 @@ class SimWorld:
 
     def wheel_targets(self):
         """The current wheel position targets (rad), (left, right)."""
-        return self._wheel_target.copy()
+        return self._servo.target
 
     def set_target_position(self, xyz):
         """Put the target's centre at ``xyz`` (m, world); a checkerboard faces the robot."""
