@@ -205,7 +205,8 @@ def _bar(fraction, width=30):
 
 
 def _start_approach(client, recorder, term, timeout=30.0):
-    """Wait until the target is seen, then call ``gaze_controller/approach``.
+    """Wait until the target is seen (a target point more than were recorded before), then
+    call ``gaze_controller/approach``.
 
     The approach target stands 35 deg to the left, outside both cameras' view (+-29.7 deg) at
     the home pose: the gaze controller's eye search finds it first.
@@ -213,7 +214,8 @@ def _start_approach(client, recorder, term, timeout=30.0):
     from std_srvs.srv import Trigger
     deadline = time.monotonic() + timeout
     term.say('[demo] approach: waiting for the eyes to find the target')
-    while recorder.counts.get('/target/point', 0) < 1:
+    seen_before = recorder.counts.get('/target/point', 0)
+    while recorder.counts.get('/target/point', 0) <= seen_before:
         recorder.discover()
         if time.monotonic() > deadline:
             return 'the target was never seen'
@@ -230,6 +232,9 @@ def _analysis_policy(args):
 
 
 def _params(args):
+    """Parameters by node, and the gaze controller's mode for the run. The controller starts
+    idle (the head holds while the suite comes up and the simulation is reset, so the run
+    starts from the home pose with nothing seen) and gets its mode after the reset."""
     from launcher.suite import parse_assignment
     params = {'sim_bridge': {'scenario': args.scenario},
               'gaze_controller': {'strategy': args.strategy, 'eye_policy': args.eye_policy}}
@@ -237,7 +242,10 @@ def _params(args):
     for text in args.param:
         node, key, value = parse_assignment(text, names)
         params.setdefault(node or '*', {})[key] = value
-    return params
+    gaze = params['gaze_controller']
+    mode = gaze.get('mode', params.get('*', {}).get('mode', 'track'))
+    gaze['mode'] = 'idle'
+    return params, mode
 
 
 def main(argv=None):
@@ -266,7 +274,8 @@ def main(argv=None):
     from tools.recorder import GraphClient, TopicRecorder
 
     nodes = list(READY_CHECKS)
-    specs = node_specs(nodes, params=_params(args), env={
+    params, gaze_mode = _params(args)
+    specs = node_specs(nodes, params=params, env={
         'ROS_DOMAIN_ID': str(domain), 'RCUTILS_COLORIZED_OUTPUT': '0'})
     log = LaunchLog(out / 'launch.log', term)
     sup = Supervisor(specs, restart=args.restart, sink=log)
@@ -298,6 +307,10 @@ def main(argv=None):
                 problem = f'sim_bridge/reset failed: {response.message}'
         if problem is None:
             t_start = client.sim_time
+            result = client.set_parameters('gaze_controller', {'mode': gaze_mode})[0]
+            if not result.successful:
+                problem = f'gaze_controller mode {gaze_mode!r} refused: {result.reason}'
+        if problem is None:
             if args.scenario == 'approach':
                 problem = _start_approach(client, recorder, term)
             wall0, sim0 = time.monotonic(), t_start

@@ -35,6 +35,14 @@ def _rel(run, t):
     return np.asarray(t, dtype=float) - run.t_start
 
 
+def _since_start(run, t, values):
+    """``(t - t_start, values)`` of the samples from the run's start on: a command sent before
+    a reset of the simulation (which puts the joints home) says nothing about the run."""
+    t = np.asarray(t, dtype=float)
+    keep = t >= run.t_start
+    return t[keep] - run.t_start, np.asarray(values)[keep]
+
+
 def plot_image_coordinates(run, path):
     """u and v of the target in both images (px) with the desired values (fig. 11/13 a-d)."""
     s = image_samples(run)
@@ -100,10 +108,10 @@ def plot_motors(run, path):
     for ax, name in zip(flat, order):
         k = HEAD_JOINTS.index(name)
         if len(run.t_des):
-            ax.plot(_rel(run, run.t_des), np.degrees(run.q_des[:, k]), color='tab:red', lw=1.2,
-                    ls='--', label='desired (gaze/desired_pose)')
+            ax.plot(*_since_start(run, run.t_des, np.degrees(run.q_des[:, k])), color='tab:red',
+                    lw=1.2, ls='--', label='desired (gaze/desired_pose)')
         if len(run.t_cmd):
-            ax.step(_rel(run, run.t_cmd), np.degrees(run.q_cmd[:, k]), where='post',
+            ax.step(*_since_start(run, run.t_cmd, np.degrees(run.q_cmd[:, k])), where='post',
                     color='tab:orange', lw=1.0, label='commanded (head_controller)')
         ax.plot(_rel(run, run.t_js), np.degrees(run.q_head[:, k]), color='tab:blue', lw=1.6,
                 label='actual (joint_states)')
@@ -113,7 +121,7 @@ def plot_motors(run, path):
         ax.grid(alpha=0.3)
     for ax, (k, name) in zip(flat[6:], enumerate(WHEEL_JOINTS)):
         if len(run.t_wcmd):
-            ax.step(_rel(run, run.t_wcmd), run.wheel_cmd[:, k], where='post',
+            ax.step(*_since_start(run, run.t_wcmd, run.wheel_cmd[:, k]), where='post',
                     color='tab:orange', lw=1.0, label='commanded (wheel_controller)')
         ax.plot(_rel(run, run.t_js), run.q_wheel[:, k], color='tab:blue', lw=1.6,
                 label='actual (joint_states)')

@@ -505,3 +505,31 @@ def test_goal_with_a_distance_ends_tracking_and_is_done_as_asked():
     assert rig.pose[2] == pytest.approx(heading, abs=1e-3)
     expected = (x + 0.5 * math.cos(heading), y + 0.5 * math.sin(heading))
     assert rig.pose[:2] == pytest.approx(expected, abs=2e-3)
+
+
+@pytest.mark.parametrize('cause', ['stop goal', 'stale joint_states'])
+def test_an_unforeseen_stop_never_sets_a_wheel_back(cause):
+    # Turning slowly (0.2 rad/s: 4 cm/s at the rims, a stop of 12 ms and 0.2 mm), the stop
+    # comes between two ticks, after set-points for a period of motion went out. Braking from
+    # there would rest short of them and a servo following the stream would turn back.
+    rig = Rig()
+    rig.run(0.6, every_tick=lambda r: r.core.on_cmd_vel(r.t, (0.0, 0.0, 0.0), (0.0, 0.0, 0.2)))
+    assert rig.core.angular == pytest.approx(0.2)
+    rig.run(0.01)                          # between two ticks
+    n = len(rig.commands)
+    if cause == 'stop goal':
+        assert rig.goal(0.0, 0.0) == (True, 'stop')
+        rig.run(1.0)
+    else:
+        # The readings stop; cmd_vel goes on (and is refused once they are stale).
+        rig.readings = False
+        rig.run(1.0, every_tick=lambda r: r.core.on_cmd_vel(r.t, (0.0, 0.0, 0.0),
+                                                            (0.0, 0.0, 0.2)))
+        assert rig.core.stale
+    c = np.array(rig.commands[n - 3:])
+    left, right = np.diff(c[:, 1]), np.diff(c[:, 2])
+    assert np.all(left <= 0.0) and np.all(right >= 0.0)       # turning left: never back
+    assert left.min() < 0.0 and right.max() > 0.0              # it was moving into the stop
+    assert rig.core.angular == 0.0 and rig.core.mode == IDLE
+    # It held there: the last set-points are the ones published before the stop, or beyond.
+    assert np.all(c[-6:, 1:3] == c[-1, 1:3])

@@ -52,7 +52,10 @@ Set-points: each tick's set-points are where the commanded motion puts the wheel
 ``command_period`` later (the trajectory point's ``time_from_start``), with the wheel rates of
 that instant, so a servo that reaches each point by its time follows the motion without a
 period's delay. What happens within that period is foreseen as far as it is known: the motion
-of the current mode, and a cmd_vel timeout falling in it.
+of the current mode, and a cmd_vel timeout falling in it. An input that changes the mode takes
+effect at its arrival (the old mode runs until then). A stop that nothing foresaw (a stop goal,
+stale joint_states) may come to rest short of the set-points already sent; the wheels then rest
+at those instead, so a servo that follows the stream never turns back.
 
 Watchdog: when the newest ``joint_states`` stamp is older than ``joint_state_timeout`` the
 set-points brake to rest and hold, goals and cmd_vel are refused until readings are fresh.
@@ -213,6 +216,16 @@ class BaseDriverCore:
         self._silence_deadline = None
         self.stale = False
         self._last_tick = None
+        #: The set-points of the last tick (where the wheels are to be a period later).
+        self._published = None
+        #: Time (s) the last published set-points are due at.
+        self._published_due = None
+        #: While a stop that came unforeseen brakes: ``(set-points, directions)``, the wheels'
+        #: last published set-points and their directions of motion then; the stop's
+        #: set-points never go back past them.
+        self._stop_floor = None
+        #: Until when (s) an unforeseen stop coasts before it brakes, or None.
+        self._coast_until = None
         #: (rate rad/s, heading rad, at time s) of the moving goal heading being followed,
         #: None if not tracking.
         self.tracking = None
@@ -252,6 +265,7 @@ class BaseDriverCore:
                 # held where they now are instead of being driven back to the old angles.
                 self.odometry.rebase(stamp, left, right)
                 self.setpoints = self.odometry.wheels
+                self._published = self._stop_floor = None
                 self.linear = self.angular = 0.0
                 self._cancel(IDLE)
                 self.events.append(('warn', f'wheel angles jumped by {jump:.3f} rad: holding '
@@ -296,6 +310,7 @@ class BaseDriverCore:
         if at_stamp is None:
             return False, 'stamp before the odometry history'
         if abs(yaw) <= ZERO_GOAL and abs(distance) <= ZERO_GOAL:
+            self._integrate(now)
             self._cancel(STOP)
             return True, 'stop'
         x, y, theta = at_stamp
@@ -315,6 +330,7 @@ class BaseDriverCore:
             self.heading_tracker.add(stamp, heading, now)
         if current is not None and self._within_deadband(target, current):
             return True, 'unchanged'
+        self._integrate(now)
         self._cancel(GOAL)
         self.target = target
         return True, 'new'
@@ -325,6 +341,15 @@ class BaseDriverCore:
 
     def _cancel(self, mode):
         self._silence_deadline = None
+        if mode == STOP and self.mode in (GOAL, VELOCITY) and self._published is not None:
+            rates = self.drive.wheel_rates(self.linear, self.angular)
+            self._stop_floor = (self._published, tuple(math.copysign(1.0, r) if r else 0.0
+                                                       for r in rates))
+            self._coast_until = self._published_due
+        elif mode != IDLE:
+            self._stop_floor = None
+        if mode != STOP:
+            self._coast_until = None
         if mode != GOAL:
             self.heading_tracker.clear()
             self.tracking = None
@@ -355,6 +380,7 @@ class BaseDriverCore:
             return False, problem
         vx, wz = values[0], values[5]
         lin, ang, clamped = clamp_twist(vx, wz, self.limits, self.drive, self.wheel_max_velocity)
+        self._integrate(now)
         if self.mode == STOP and self._silence_deadline is not None and \
                 stamp <= self._silence_deadline:
             gap = stamp - self.last_cmd_time
@@ -378,18 +404,35 @@ class BaseDriverCore:
         if self._clock(now) or self.setpoints is None:
             return None
         events, self.events = self.events, []
-        dt = 0.0 if self._last_tick is None else now - self._last_tick
-        dt = min(max(dt, 0.0), self.settings.max_tick)
-        self._last_tick = now
         stale = self._is_stale(now)
         if stale and not self.stale:
             events.append(('warn', f'joint_states stale ({now - self.odometry.stamp:.3f} s): '
                                    'stopping the base'))
             if self.mode != IDLE:
+                self._integrate(now, events)     # the motion went on until now
                 self._cancel(STOP)
         elif self.stale and not stale:
             events.append(('info', 'joint_states fresh again'))
         self.stale = stale
+        self._integrate(now, events)
+        if self.mode == IDLE and not stale:
+            self._align_reference()
+        setpoints, rates = self._ahead(now)
+        setpoints = self._above_stop_floor(setpoints)
+        self._published = setpoints
+        self._published_due = now + self.settings.command_period
+        return TickOutput(setpoints, rates, events)
+
+    def _integrate(self, now, events=None):
+        # The commanded motion from the last tick (or input that changed the mode) to now, in
+        # the current mode; an input that changes the mode calls this first, so the old mode
+        # runs until the input's instant and the new one from there.
+        if self._last_tick is None or self.setpoints is None:
+            self._last_tick = now
+            return
+        events = self.events if events is None else events
+        dt = min(max(now - self._last_tick, 0.0), self.settings.max_tick)
+        self._last_tick = max(self._last_tick, now)
         if self.mode == VELOCITY and now > self._cmd_vel_brake_time():
             brake = self._cmd_vel_brake_time()
             timeout = self.settings.cmd_vel_timeout
@@ -397,21 +440,38 @@ class BaseDriverCore:
                                    + (f'braking to be at rest at cmd_vel_timeout ({timeout:g} s)'
                                       if self.settings.stop_by_cmd_vel_timeout else
                                       f'cmd_vel_timeout ({timeout:g} s), braking')))
-            # The command held until the brake instant, within this tick: brake from there on.
+            # The command held until the brake instant, within this step: brake from there on.
             held = min(max(brake - (now - dt), 0.0), dt)
             self._apply(velocity_step(self.linear, self.angular, *self.velocity_target,
                                       self.limits, held))
+            # Foreseen in the published set-points (see _ahead): no coasting, no floor.
             self._cancel(STOP)
+            self._stop_floor = self._coast_until = None
             self._silence_deadline = self.last_cmd_time + timeout
             dt -= held
         step = self._step(now, dt)
         self._apply(step)
         if step.done and self.mode in (GOAL, STOP):
             self._cancel(IDLE)
-        if self.mode == IDLE and not stale:
-            self._align_reference()
-        setpoints, rates = self._ahead(now)
-        return TickOutput(setpoints, rates, events)
+
+    def _above_stop_floor(self, setpoints):
+        # A stop that nothing foresaw (a stop goal, stale joint_states) begins after the last
+        # set-points went out, which assumed the motion would go on for a period. Braking from
+        # the stop's instant may come to rest short of them; the wheel servos, already on their
+        # way there, would then turn back. Instead each wheel rests no earlier than there.
+        if self._stop_floor is None:
+            return setpoints
+        floor, directions = self._stop_floor
+        held = tuple(max(p * d, f * d) * d if d else p
+                     for p, f, d in zip(setpoints, floor, directions))
+        if self.mode == IDLE:
+            # At rest: hold where the floor put the wheels; the commanded pose follows.
+            self._stop_floor = None
+            if held != tuple(setpoints):
+                self.setpoints = held
+                if not self.stale:
+                    self._align_reference()
+        return held
 
     def _stop_time(self, *twists):
         # s a stop at stop_deceleration takes from the fastest of the twists (m/s, rad/s).
@@ -443,7 +503,7 @@ class BaseDriverCore:
                 ds, dtheta = ds + step.ds, dtheta + step.dtheta
                 linear, angular = step.linear, step.angular
         elif self.mode == STOP:
-            step = stop_step(linear, angular, self.drive, self.limits.stop_deceleration, period)
+            step = self._stop_motion(now, period)
             ds, dtheta, linear, angular = step.ds, step.dtheta, step.linear, step.angular
         elif self.mode == GOAL:
             heading, gx, gy = self.target
@@ -471,9 +531,22 @@ class BaseDriverCore:
             return velocity_step(self.linear, self.angular, *self.velocity_target, self.limits,
                                  dt)
         if self.mode == STOP:
-            return stop_step(self.linear, self.angular, self.drive,
-                             self.limits.stop_deceleration, dt)
+            return self._stop_motion(now - dt, dt)
         return Step(0.0, 0.0, 0.0, 0.0, done=True)
+
+    def _stop_motion(self, start, dt):
+        # A stop over [start, start + dt] from the commanded twist. One that nothing foresaw
+        # goes on at that twist until the set-points already sent are due (the servos follow
+        # them until newer ones come) and brakes from there, so what it asks of the wheels
+        # begins when they can hear of it.
+        coast = 0.0
+        if self._coast_until is not None:
+            coast = min(max(self._coast_until - start, 0.0), dt)
+        linear, angular = self.linear, self.angular
+        brake = stop_step(linear, angular, self.drive, self.limits.stop_deceleration,
+                          dt - coast)
+        return Step(linear * coast + brake.ds, angular * coast + brake.dtheta, brake.linear,
+                    brake.angular, done=brake.done and coast < dt)
 
     def _track(self, now):
         # A turn-only goal resent as a steady stream is a moving heading: the base follows the
