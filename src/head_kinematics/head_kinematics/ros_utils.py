@@ -324,7 +324,14 @@ def run_node(node_factory, args=None):
     node = None
     code = 0
     try:
-        node = node_factory()
+        if isinstance(node_factory, type):
+            # Hold the instance before __init__ runs: a Ctrl-C while it builds the node (its
+            # name is in the graph from the start) must still destroy what was built. Left to
+            # the interpreter's exit, DDS participants and running threads abort the process.
+            node = node_factory.__new__(node_factory)
+            node.__init__()
+        else:
+            node = node_factory()
         rclpy.spin(node)
     except ParameterValueError as exc:
         # The executable's name is what the user typed after `ros2 run <package>`.
@@ -340,7 +347,11 @@ def run_node(node_factory, args=None):
             raise
     finally:
         if node is not None:
-            node.destroy_node()
+            try:
+                node.destroy_node()
+            except Exception:   # a node whose __init__ was cut short may lack handles
+                if code == 0 and rclpy.ok():
+                    raise
         rclpy.try_shutdown()
     if code:
         sys.exit(code)
