@@ -51,6 +51,7 @@ gaze_controller:
       base_max_rate: 1.5                       # [rad/s] <= base_driver max_yaw_rate
       base_acceleration: 2.5                   # [rad/s^2] base_driver yaw_acceleration
       base_goal_horizon: 0.02                  # [s] a base goal cruises this long
+      base_max_lead: 0.2                       # [rad] turning reference at most this far ahead
       face_tolerance: 0.017453292519943295     # [rad] 1 deg: approach drives once facing
       approach_max_yaw: 0.3490658503988659     # [rad] 20 deg per goal while turning (0: none)
       approach_stop_tolerance: 0.01            # [m]

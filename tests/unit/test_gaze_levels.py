@@ -241,3 +241,29 @@ def test_approach_faces_first_then_drives_and_stops_short():
     assert ahead == pytest.approx(0.6, abs=DEFAULTS['hierarchy.approach_stop_tolerance'] + 1e-9)
     assert cmd.base_forward == 0.0 and cmd.base_yaw == 0.0
     assert abs(q[0]) < 1e-9  # head pan 0: the target on the robot's and the head's Z axes
+
+
+@pytest.mark.parametrize('base_rate_offset', [0.3, -0.1], ids=['base too fast', 'base too slow'])
+def test_turn_goals_name_headings_that_advance_at_the_asked_rate(base_rate_offset):
+    # A goal is relative to the base at its instant: goals of one size resent would name
+    # headings advancing at whatever rate the base turns. The hierarchy's goals name a heading
+    # that advances at the rate it asks for, whatever the base does, within base_max_lead.
+    s = strategy()
+    q = np.zeros(6)
+    q[0] = HEAD_PAN_MAX
+    s.reset(q)
+    point = target(HEAD_PAN_MAX + E_P + 6 * DEG)
+    dt, lead = 1.0 / 30.0, 0.05
+    asked = run(s, point, q).diagnostics['base_rate']
+    assert 0.0 < asked < DEFAULTS['hierarchy.base_max_rate']
+    omega = asked + base_rate_offset
+    heading = 0.0
+    named = []
+    for _ in range(6):
+        cmd = s.solve(point, q, BaseState(mode='track', yaw_rate=omega, lead=lead), dt, 0.0)
+        heading += omega * dt
+        assert cmd.level == 'base' and cmd.diagnostics['base_rate'] == pytest.approx(asked)
+        named.append(heading + omega * lead + cmd.base_yaw)
+    rates = np.diff(named) / dt
+    assert rates == pytest.approx(asked, rel=1e-6)
+    assert abs(named[-1] - heading) <= DEFAULTS['hierarchy.base_max_lead'] + abs(omega) * lead

@@ -45,6 +45,8 @@ __all__ = [
 ]
 
 _DEG = math.pi / 180.0
+# Longest cycle (s) integrated at once: a stalled cycle must not make the base reference leap.
+_MAX_DT = 0.2
 
 
 def _wrap(a):
@@ -176,6 +178,7 @@ class HierarchyParams:
         self.base_max_rate = float(g[p + 'base_max_rate'])
         self.base_acceleration = float(g[p + 'base_acceleration'])
         self.base_goal_horizon = float(g[p + 'base_goal_horizon'])
+        self.base_max_lead = float(g[p + 'base_max_lead'])
         self.face_tolerance = float(g[p + 'face_tolerance'])
         self.approach_max_yaw = float(g[p + 'approach_max_yaw'])
         self.stop_tolerance = float(g[p + 'approach_stop_tolerance'])
@@ -260,6 +263,9 @@ class HierarchyStrategy(GazeStrategy):
         _spec('base_goal_horizon', 0.02, 'track: a base goal covers this long at the asked '
               'rate before braking (about half a cycle: longer makes the time-optimal '
               'profile speed up, shorter makes it sag between goals)', 's', 0.0, 2.0),
+        _spec('base_max_lead', 0.2, 'track: largest heading the turning base is asked to be '
+              'ahead of where it is (the reference waits for a base that cannot follow)',
+              'rad', 0.001, 1.5),
         _spec('face_tolerance', 1.0 * _DEG, 'approach: bearing of the target (and neck pan) '
               'below which the robot counts as facing it and starts driving', 'rad',
               0.001, 0.2),
@@ -283,6 +289,11 @@ class HierarchyStrategy(GazeStrategy):
         self._base_active = False
         self._base_side = 1.0
         self._base_diag = {}
+        # Base heading (rad) in a frame that does not turn with the base (the measured yaw rate
+        # integrated), and the heading the turning base is asked to follow in it (None while
+        # the base level is not engaged).
+        self._heading = 0.0
+        self._turn_ref = None
         self._phase = 'turn'
         self._mode = None
         self._eye_ref = (0.0, 0.0)
@@ -297,6 +308,7 @@ class HierarchyStrategy(GazeStrategy):
         hp, ht, lp, lt, rp, rt = self.geom.paper_from_joints(q_measured)
         self._head = (hp, ht)
         self._pan_active = self._tilt_active = self._base_active = False
+        self._turn_ref = None
         self._phase = 'turn'
         self._mode = None
         self._eye_ref = (0.5 * (lp + rp), 0.5 * (lt + rt))
@@ -420,14 +432,20 @@ class HierarchyStrategy(GazeStrategy):
         return (ramp_position(hp_meas, vp, hp_cmd, vmp, amp, lead),
                 ramp_position(ht_meas, vt, ht_cmd, vmt, amt, lead))
 
-    def _base_turn(self, excess, side, target_base, base_state):
+    def _base_turn(self, excess, side, target_base, base_state, dt):
         """Base rotation goal (REP-103 yaw, rad) that turns the base at a steady rate.
 
-        A position goal resent every cycle would make the base chase its own latency (turn,
-        stop, turn). Instead the goal asks for a yaw rate: the target's angular rate about the
-        robot (feed-forward) plus ``base_gain`` times the excess, expressed as the distance the
-        base covers at that rate over ``base_goal_horizon`` plus its braking distance, so the
-        driver's profile cruises at that rate until the next goal. It never asks to turn back.
+        The rate asked for is the target's angular rate about the robot (feed-forward) plus
+        ``base_gain`` times the excess, never backward. A goal is relative to the base at its
+        instant, so a goal of the same size resent every cycle names headings that advance at
+        whatever rate the base already turns: it would hold that rate, not set it. Instead the
+        goals name a heading reference that advances at the asked rate, in a frame that does
+        not turn with the base; base_driver follows such a stream as a moving heading, at the
+        stream's rate. The reference starts where a time-optimal profile would cruise at the
+        rate (the distance covered over ``base_goal_horizon`` plus the braking distance) and
+        stays within ``base_max_lead`` of the base. A base that ran ahead finds the reference
+        behind it, and slows down until the reference catches up; the reference itself never
+        moves backward (over the orbit scenario the wheels turned back by 5 mrad in all).
         """
         cfg = self.cfg
         rate_ff = 0.0
@@ -440,11 +458,19 @@ class HierarchyStrategy(GazeStrategy):
         direction = -side
         rate = rate_ff + cfg.base_gain * (-excess)
         rate = direction * min(max(direction * rate, 0.0), cfg.base_max_rate)
-        goal = rate * cfg.base_goal_horizon + rate * abs(rate) / (2.0 * cfg.base_acceleration)
-        # The driver's time-optimal profile cruises only when the goal lies one braking
-        # distance ahead of the base *now*; the instant solved for is ``lead`` later.
-        goal -= base_state.yaw_rate * base_state.lead
-        self._base_diag = {'base_excess': excess, 'base_rate_ff': rate_ff, 'base_rate': rate}
+        # The base at the instant solved for, ``lead`` after the newest joint state.
+        frame = self._heading + base_state.yaw_rate * base_state.lead
+        if self._turn_ref is None:
+            self._turn_ref = frame + rate * cfg.base_goal_horizon + \
+                rate * abs(rate) / (2.0 * cfg.base_acceleration)
+        else:
+            self._turn_ref += rate * dt
+        ahead = min(max(direction * (self._turn_ref - frame), -cfg.base_max_lead),
+                    cfg.base_max_lead)
+        self._turn_ref = frame + direction * ahead
+        goal = direction * ahead
+        self._base_diag = {'base_excess': excess, 'base_rate_ff': rate_ff, 'base_rate': rate,
+                           'base_ref_ahead': goal}
         return goal if goal != 0.0 else direction * 1e-9
 
     # -- solve -------------------------------------------------------------------------------
@@ -455,10 +481,13 @@ class HierarchyStrategy(GazeStrategy):
         hp_meas, ht_meas, *_ = geom.paper_from_joints(q_measured)
         p_robot = geom.robot_from_base(target_base)
         mode = base_state.mode
+        dt = min(max(float(dt), 0.0), _MAX_DT)
+        self._heading += base_state.yaw_rate * dt
         self._head_velocity = base_state.head_velocity
         if mode != self._mode:
             self._phase = 'turn'
             self._base_active = False
+            self._turn_ref = None
             self._mode = mode
         if mode == 'approach' and self._phase != 'arrived':
             return self._approach(p_robot, hp_meas, ht_meas, base_state)
@@ -494,13 +523,16 @@ class HierarchyStrategy(GazeStrategy):
                 self._base_active = False
             else:
                 hp_cmd = side * pan_lim
-                base_yaw = self._base_turn(raw_excess, side, target_base, base_state)
+                base_yaw = self._base_turn(raw_excess, side, target_base, base_state, dt)
         elif excess != 0.0 and abs(excess) > cfg.base_deadband:
             at_limit = abs(hp_meas - math.copysign(pan_lim, excess)) <= cfg.base_turn_gate
             if at_limit:
                 self._base_active = True
                 self._base_side = math.copysign(1.0, excess)
-                base_yaw = self._base_turn(excess, self._base_side, target_base, base_state)
+                base_yaw = self._base_turn(excess, self._base_side, target_base, base_state,
+                                           dt)
+        if base_yaw == 0.0:
+            self._turn_ref = None
         self._head = (hp_cmd, ht_cmd)
         return self._command(p_robot, hp_meas, ht_meas, hp_cmd, ht_cmd, base_yaw, 0.0,
                              eye_check=eye, gammas=(gamma_p, gamma_t))
