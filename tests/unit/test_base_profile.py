@@ -267,3 +267,22 @@ def test_rate_estimator_sees_no_motion_where_there_is_none(kind):
                  'scattered': 0.2 * t + rng.normal(0.0, 0.02)}[kind]
         est.add(t, value, t)
     assert est.line(n / 30.0) is None
+
+
+@pytest.mark.parametrize('behind, speed', [(0.01, 0.3), (0.3, 0.0), (0.3, 0.8)],
+                         ids=['a little, at its rate', 'far, at rest', 'far, fast'])
+def test_a_base_ahead_of_a_moving_heading_waits_for_it_and_never_turns_back(behind, speed):
+    # The heading moves at 0.3 rad/s and starts `behind` rad behind the base: the base slows
+    # down (to rest at most) and lets it come, then settles on it at its rate.
+    rate = 0.3
+    base = Base()
+    base.angular = speed
+    base.log = [(0.0, speed)]
+    for k in range(300):
+        t = k * DT
+        base.apply(rotate_then_drive_step(-behind + rate * t - base.theta, 0.0, base.linear,
+                                          base.angular, LIMITS, DT, heading_rate=rate))
+    check_limits(base.log)
+    w = np.array(base.log)[:, 1]
+    assert np.all(w >= 0.0)                                   # never against the heading
+    assert base.theta == pytest.approx(-behind + rate * 300 * DT, abs=1e-9)

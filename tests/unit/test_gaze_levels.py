@@ -259,11 +259,15 @@ def test_turn_goals_name_headings_that_advance_at_the_asked_rate(base_rate_offse
     omega = asked + base_rate_offset
     heading = 0.0
     named = []
-    for _ in range(6):
-        cmd = s.solve(point, q, BaseState(mode='track', yaw_rate=omega, lead=lead), dt, 0.0)
+    for k in range(6):
         heading += omega * dt
+        # The odometry heading, with noise on the measured rate (it must not accumulate).
+        w = omega + (0.5 if k == 2 else 0.0)
+        cmd = s.solve(point, q, BaseState(mode='track', yaw_rate=w, lead=lead,
+                                          heading=heading), dt, 0.0)
         assert cmd.level == 'base' and cmd.diagnostics['base_rate'] == pytest.approx(asked)
-        named.append(heading + omega * lead + cmd.base_yaw)
+        # What base_driver turns toward: the goal from the base predicted with the same rate.
+        named.append(heading + w * lead + cmd.base_yaw)
     rates = np.diff(named) / dt
     assert rates == pytest.approx(asked, rel=1e-6)
     assert abs(named[-1] - heading) <= DEFAULTS['hierarchy.base_max_lead'] + abs(omega) * lead

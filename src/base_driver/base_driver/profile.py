@@ -185,6 +185,9 @@ def rotate_then_drive_step(yaw_error, distance_error, linear, angular, limits, d
         base settles on the moving heading at its rate instead of landing and restarting
         every time the goal is resent. Must be below ``limits.yaw_rate``.
 
+    Following a moving heading the base never turns against its direction: ahead of it, it
+    slows down (to rest at most) and lets it come.
+
     A translation in progress when the heading must change is braked to rest first (at
     ``linear_acceleration``, a rotation left from cmd_vel at ``yaw_acceleration``), so the base
     only ever turns in place or drives straight.
@@ -203,6 +206,11 @@ def rotate_then_drive_step(yaw_error, distance_error, linear, angular, limits, d
                              f'limit {limits.yaw_rate!r} rad/s')
         plan = plan_trapezoid(yaw_error, angular - heading_rate, room, limits.yaw_acceleration)
         dx, du = plan.sample(dt)
+        if (du + heading_rate) * heading_rate < 0.0:
+            # Never turn back against a moving heading: a base ahead of it waits (brakes to
+            # rest) and lets the heading come to it.
+            ang, dtheta = ramp(angular, 0.0, limits.yaw_acceleration, dt)
+            return Step(0.0, dtheta, 0.0, ang)
         return Step(0.0, dx + heading_rate * dt, 0.0, du + heading_rate)
     plan = plan_trapezoid(distance_error, linear, limits.linear_velocity,
                           limits.linear_acceleration)

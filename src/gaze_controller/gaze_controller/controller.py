@@ -628,7 +628,8 @@ class GazeController:
         target_velocity = (c * vo[0] + s * vo[1], -s * vo[0] + c * vo[1], float(vo[2]))
         cmd = self.strategy.solve(target_exec, q, BaseState(
             self.mode, w, v, self.head_velocity, target_velocity,
-            max(0.0, t_exec - self.odometry.stamp)), dt, self.last_point_stamp)
+            max(0.0, t_exec - self.odometry.stamp), self.odometry.pose[2]), dt,
+            self.last_point_stamp)
         out = CycleOutput()
         head = np.asarray(cmd.head, dtype=float)
         if head.shape != (6,) or not np.all(np.isfinite(head)):

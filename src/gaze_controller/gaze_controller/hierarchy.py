@@ -289,9 +289,9 @@ class HierarchyStrategy(GazeStrategy):
         self._base_active = False
         self._base_side = 1.0
         self._base_diag = {}
-        # Base heading (rad) in a frame that does not turn with the base (the measured yaw rate
-        # integrated), and the heading the turning base is asked to follow in it (None while
-        # the base level is not engaged).
+        # Base heading (rad) in a frame that does not turn with the base (odometry's, else the
+        # measured yaw rate integrated), and the heading the turning base is asked to follow in
+        # it (None while the base level is not engaged).
         self._heading = 0.0
         self._turn_ref = None
         self._phase = 'turn'
@@ -444,8 +444,9 @@ class HierarchyStrategy(GazeStrategy):
         stream's rate. The reference starts where a time-optimal profile would cruise at the
         rate (the distance covered over ``base_goal_horizon`` plus the braking distance) and
         stays within ``base_max_lead`` of the base. A base that ran ahead finds the reference
-        behind it, and slows down until the reference catches up; the reference itself never
-        moves backward (over the orbit scenario the wheels turned back by 5 mrad in all).
+        behind it, and slows down until the reference catches up. The reference itself never
+        moves backward; where it stops (the target stopped), base_driver lands the base on it,
+        which may turn it back by what it ran ahead (under a degree at the orbit's end).
         """
         cfg = self.cfg
         rate_ff = 0.0
@@ -482,7 +483,11 @@ class HierarchyStrategy(GazeStrategy):
         p_robot = geom.robot_from_base(target_base)
         mode = base_state.mode
         dt = min(max(float(dt), 0.0), _MAX_DT)
-        self._heading += base_state.yaw_rate * dt
+        if base_state.heading is not None:
+            self._heading = float(base_state.heading)
+        else:
+            # No odometry heading: integrate the measured rate (a noisy sample is kept).
+            self._heading += base_state.yaw_rate * dt
         self._head_velocity = base_state.head_velocity
         if mode != self._mode:
             self._phase = 'turn'

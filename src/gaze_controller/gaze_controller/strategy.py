@@ -81,7 +81,9 @@ class BaseState:
     estimate of the target's own velocity (3,) (m/s, base_link axes at the instant solved
     for, the base's motion removed), or None when unknown. ``lead`` (s) is how far the instant
     solved for lies after the newest joint state: the base turns by about ``yaw_rate * lead``
-    meanwhile (a goal meant relative to the base *now* subtracts it).
+    meanwhile (a goal meant relative to the base *now* subtracts it). ``heading`` (rad) is the
+    base's yaw in the odometry frame at the newest joint state, continuous (not wrapped), or
+    None when unknown.
     """
 
     mode: str = 'track'
@@ -90,6 +92,7 @@ class BaseState:
     head_velocity: tuple = None
     target_velocity: tuple = None
     lead: float = 0.0
+    heading: float = None
 
 
 @dataclass
