@@ -68,6 +68,7 @@ from head_kinematics.stamps import stamp_problem
 
 from .odometry import arc_step, Odometry, yaw_from_quaternion
 from .profile import (clamp_twist, RateEstimator, rotate_then_drive_step, Step, stop_step,
+                      stop_time,
                       velocity_step)
 
 __all__ = [
@@ -311,7 +312,7 @@ class BaseDriverCore:
             return False, 'stamp before the odometry history'
         if abs(yaw) <= ZERO_GOAL and abs(distance) <= ZERO_GOAL:
             self._integrate(now)
-            self._cancel(STOP)
+            self._stop_unforeseen()
             return True, 'stop'
         x, y, theta = at_stamp
         heading = theta + yaw
@@ -341,15 +342,9 @@ class BaseDriverCore:
 
     def _cancel(self, mode):
         self._silence_deadline = None
-        if mode == STOP and self.mode in (GOAL, VELOCITY) and self._published is not None:
-            rates = self.drive.wheel_rates(self.linear, self.angular)
-            self._stop_floor = (self._published, tuple(math.copysign(1.0, r) if r else 0.0
-                                                       for r in rates))
-            self._coast_until = self._published_due
-        elif mode != IDLE:
+        self._coast_until = None
+        if mode != IDLE:      # a stop's floor lasts until the tick that comes to rest on it
             self._stop_floor = None
-        if mode != STOP:
-            self._coast_until = None
         if mode != GOAL:
             self.heading_tracker.clear()
             self.tracking = None
@@ -410,7 +405,7 @@ class BaseDriverCore:
                                    'stopping the base'))
             if self.mode != IDLE:
                 self._integrate(now, events)     # the motion went on until now
-                self._cancel(STOP)
+                self._stop_unforeseen()
         elif self.stale and not stale:
             events.append(('info', 'joint_states fresh again'))
         self.stale = stale
@@ -446,13 +441,23 @@ class BaseDriverCore:
                                       self.limits, held))
             # Foreseen in the published set-points (see _ahead): no coasting, no floor.
             self._cancel(STOP)
-            self._stop_floor = self._coast_until = None
             self._silence_deadline = self.last_cmd_time + timeout
             dt -= held
         step = self._step(now, dt)
         self._apply(step)
         if step.done and self.mode in (GOAL, STOP):
             self._cancel(IDLE)
+
+    def _stop_unforeseen(self):
+        # A stop that the set-points already sent did not foresee: it coasts until they are
+        # due and its set-points never go back past them (see _stop_motion, _above_stop_floor).
+        moving = self.mode in (GOAL, VELOCITY) and self._published is not None
+        rates = self.drive.wheel_rates(self.linear, self.angular)
+        self._cancel(STOP)
+        if moving:
+            self._stop_floor = (self._published, tuple(math.copysign(1.0, r) if r else 0.0
+                                                       for r in rates))
+            self._coast_until = self._published_due
 
     def _above_stop_floor(self, setpoints):
         # A stop that nothing foresaw (a stop goal, stale joint_states) begins after the last
@@ -475,9 +480,8 @@ class BaseDriverCore:
 
     def _stop_time(self, *twists):
         # s a stop at stop_deceleration takes from the fastest of the twists (m/s, rad/s).
-        peaks = [self.drive.max_wheel_rate(lin, ang) for lin, ang in zip(twists[::2],
-                                                                         twists[1::2])]
-        return max(peaks) * self.drive.wheel_radius / self.limits.stop_deceleration
+        return max(stop_time(lin, ang, self.drive, self.limits.stop_deceleration)
+                   for lin, ang in zip(twists[::2], twists[1::2]))
 
     def _cmd_vel_brake_time(self):
         # When velocity mode ends: at the timeout, or, to be at rest by then, as long before it

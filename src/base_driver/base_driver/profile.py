@@ -26,6 +26,7 @@ __all__ = [
     'RateEstimator',
     'velocity_step',
     'stop_step',
+    'stop_time',
     'clamp_twist',
 ]
 
@@ -297,13 +298,18 @@ def velocity_step(linear, angular, target_linear, target_angular, limits, dt):
     return Step(ds, dtheta, lin, ang, done=done)
 
 
+def stop_time(linear, angular, drive, deceleration):
+    """s a stop from the twist (m/s, rad/s) takes when the faster wheel's rim brakes at
+    ``deceleration`` (m/s^2)."""
+    return drive.max_wheel_rate(linear, angular) * drive.wheel_radius / deceleration
+
+
 def stop_step(linear, angular, drive, deceleration, dt):
     """One period of a stop: both wheels brake in proportion, the faster one at
     ``deceleration`` (m/s^2 at its rim), so the base stays on its current arc."""
-    peak = drive.max_wheel_rate(linear, angular) * drive.wheel_radius
-    if peak <= REST_SPEED:
+    if drive.max_wheel_rate(linear, angular) * drive.wheel_radius <= REST_SPEED:
         return Step(0.0, 0.0, 0.0, 0.0, done=True)
-    t_stop = peak / deceleration
+    t_stop = stop_time(linear, angular, drive, deceleration)
     if t_stop <= dt:
         return Step(0.5 * linear * t_stop, 0.5 * angular * t_stop, 0.0, 0.0, done=True)
     k = 1.0 - dt / t_stop

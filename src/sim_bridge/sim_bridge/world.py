@@ -287,10 +287,7 @@ class SimWorld:
 
     def set_wheel_targets(self, left, right):
         """Absolute position targets (rad) of the wheel servos; reached at the servo's limits."""
-        target = np.array([left, right], dtype=float)
-        if not np.all(np.isfinite(target)):
-            raise ValueError(f'wheel targets must be finite, got {(left, right)!r}')
-        self._servo.set_points(target, now=self.time)
+        self._servo.set_points((left, right), now=self.time)
 
     def set_wheel_setpoints(self, positions, velocities, due, mask=(True, True)):
         """Streamed wheel set-points: be at ``positions`` (rad) turning at ``velocities``
