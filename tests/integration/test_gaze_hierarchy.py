@@ -31,11 +31,10 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from support.groundtruth import head_joints, model, target_in_base, yaw_of
-from support.rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, wait_for
+from support.rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
 import yaml
 
 pytestmark = pytest.mark.integration
@@ -105,7 +104,7 @@ class Rig:
             NodeProcess('gaze_controller', 'gaze_controller', d),
         ]
         p = self.probe = Probe(d, name='gaze_hierarchy_probe')
-        self.joints = p.recorder(JointState, 'joint_states', qos=qos_profile_sensor_data)
+        self.joints = p.recorder(JointState, 'joint_states', qos=SENSOR_RECORD_QOS)
         self.targets = p.recorder(PoseStamped, 'sim/target_pose')
         self.robots = p.recorder(PoseStamped, 'sim/robot_pose')
         self.points = p.recorder(PointStamped, 'target/point')

@@ -23,11 +23,10 @@ import numpy as np
 import pytest
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from support.groundtruth import head_joints, model, target_in_base, yaw_of
-from support.rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, wait_for
+from support.rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
 from trajectory_msgs.msg import JointTrajectory
 import yaml
 
@@ -110,7 +109,7 @@ class Rig:
                                            params={'strategy': 'virtual_mechanism'}),
         }
         p = self.probe = Probe(d, name='gaze_vm_probe')
-        self.joints = p.recorder(JointState, 'joint_states', qos=qos_profile_sensor_data)
+        self.joints = p.recorder(JointState, 'joint_states', qos=SENSOR_RECORD_QOS)
         self.targets = p.recorder(PoseStamped, 'sim/target_pose')
         self.robots = p.recorder(PoseStamped, 'sim/robot_pose')
         self.status = p.recorder(DiagnosticArray, 'gaze/status')

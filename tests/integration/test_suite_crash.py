@@ -17,12 +17,11 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
 import pytest
 from rcl_interfaces.srv import GetParameters
-from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from support.groundtruth import image_errors, true_pixels
-from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from support.rosgraph import NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
 from trajectory_msgs.msg import JointTrajectory
 
 pytestmark = pytest.mark.integration
@@ -76,7 +75,7 @@ def test_base_stops_when_perception_dies_and_tracking_resumes_after_restart():
         clock = probe.recorder(Clock, 'clock', keep=10)
         robot = probe.recorder(PoseStamped, 'sim/robot_pose')
         target = probe.recorder(PoseStamped, 'sim/target_pose', keep=200)
-        joints = probe.recorder(JointState, 'joint_states', qos_profile_sensor_data, keep=600)
+        joints = probe.recorder(JointState, 'joint_states', SENSOR_RECORD_QOS, keep=600)
         points = probe.recorder(PointStamped, 'target/point')
         commands = probe.recorder(JointTrajectory, 'head_controller/joint_trajectory')
         for rec in (clock, robot, target, joints, points, commands):

@@ -15,10 +15,9 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PointStamped, PoseStamped, Twist
 import numpy as np
 import pytest
-from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from support.rosgraph import NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 pytestmark = pytest.mark.integration
@@ -63,7 +62,7 @@ class Suite:
             self.procs[name] = NodeProcess(package, exe, self.domain, params=params)
         p = self.probe
         self.clock = p.recorder(Clock, 'clock', keep=10)
-        self.joints = p.recorder(JointState, 'joint_states', qos_profile_sensor_data, keep=3000)
+        self.joints = p.recorder(JointState, 'joint_states', SENSOR_RECORD_QOS, keep=3000)
         self.robot = p.recorder(PoseStamped, 'sim/robot_pose', keep=100)
         self.target = p.recorder(PoseStamped, 'sim/target_pose', keep=100)
         self.points = p.recorder(PointStamped, 'target/point')
@@ -83,23 +82,43 @@ class Suite:
         (sizes, names, non-finite values, stamps ahead of the clock) are left out."""
         rows = []
         horizon = self.now() + 0.5
-        for msg in self.joints.snapshot():
+        for msg in reversed(self.joints.snapshot()):      # newest first: stop a second early
             if len(set(msg.name)) != 8 or len(msg.position) != 8:
                 continue
             if not all(math.isfinite(v) for v in msg.position):
                 continue
             stamp = sec(msg.header.stamp)
+            if since is not None and stamp < since - 1.0:
+                break
             if stamp > horizon or (since is not None and stamp <= since):
                 continue
             index = {n: i for i, n in enumerate(msg.name)}
             if not all(n in index for n in HEAD + WHEELS):
                 continue
             rows.append([msg.position[index[n]] for n in HEAD + WHEELS])
-        return np.array(rows).reshape(-1, 8)
+        return np.array(rows[::-1]).reshape(-1, 8)
+
+    def stamps_since(self, t0):
+        """Stamps (sim s, rounded) of every joint_states message heard after ``t0``."""
+        return [round(sec(m.header.stamp), 3) for m in self.joints.snapshot()
+                if sec(m.header.stamp) > t0]
 
     def wait_sim(self, seconds, timeout=30.0):
+        """Until the clock and the joint states heard both run ``seconds`` past now.
+
+        The probe takes one message per subscription in turn, so after a stall the 120 Hz
+        joint states can trail the clock: waiting for the clock alone counted too few."""
         t_end = self.now() + seconds
         wait_for(lambda: self.now() >= t_end, timeout, f'{seconds} s of sim time')
+        wait_for(lambda: self.joints_heard_until() >= t_end, timeout,
+                 f'joint_states stamped {t_end:.3f} s or later')
+
+    def joints_heard_until(self):
+        """Stamp (sim s) of the newest plausible joint state heard; looks at the last few."""
+        horizon = self.now() + 0.5
+        stamps = [sec(m.header.stamp) for m in self.joints.snapshot()[-20:]
+                  if len(m.name) == 8 and sec(m.header.stamp) <= horizon]
+        return max(stamps, default=-1.0)
 
     def wait_still(self, hold=1.0, timeout=40.0):
         """Until no joint moved more than a step over the last ``hold`` sim seconds."""
@@ -308,7 +327,9 @@ def test_garbage_moves_nothing_and_kills_nobody(suite, publishers, topic):
     suite.wait_sim(WATCH)
 
     after = suite.head_positions(since=t0)
-    assert len(after) > 0.5 * WATCH * 120, 'joint_states stopped'
+    assert len(after) > 0.5 * WATCH * 120, (
+        f'joint_states stopped: {len(after)} from t = {t0:.3f} to {suite.now():.3f} s; '
+        f'stamps heard since: {suite.stamps_since(t0)}')
     reference = before.mean(axis=0)
     drift = np.abs(after - reference).max(axis=0)
     moved = {n: round(math.degrees(d), 3) for n, d in zip(HEAD, drift[:6]) if d > HEAD_TOL}

@@ -22,6 +22,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
+#: For a probe counting a sensor stream: best effort like the sensor-data profile (REP-2003), so
+#: it matches any publisher, but with a history deep enough (4 s at 120 Hz) that a probe thread
+#: starved by a loaded machine drops nothing. With the profile's depth of 5 a 40 ms stall lost
+#: joint states and read as a stalled simulator.
+SENSOR_RECORD_QOS = QoSProfile(depth=500, reliability=ReliabilityPolicy.BEST_EFFORT)
+
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config'
 LOG_DIR = Path(os.environ.get('TEST_LOG_DIR', REPO / 'ros_ws' / 'log' / 'tests'))
