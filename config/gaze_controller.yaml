@@ -83,5 +83,8 @@ gaze_controller:
       max_base_lead: 0.5               # [rad] base goal ahead of the measured heading
       base_yaw_acceleration: 2.5       # [rad/s^2] base_driver's yaw_acceleration
       base_min_rate: 0.01              # [rad/s] slower: the base holds, the eyes take its share
+      face_tolerance: 0.017453292519943295   # [rad] 1 deg: approach drives once facing
+      approach_max_yaw: 0.3490658503988659   # [rad] 20 deg per goal while turning (0: none)
+      approach_stop_tolerance: 0.01          # [m]
       resync_threshold: 0.15           # [rad] command lead over the measured joints
       joint_offsets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [rad] deliberate model error (control)

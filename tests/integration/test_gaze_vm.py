@@ -116,6 +116,7 @@ class Rig:
         self.commands = p.recorder(JointTrajectory, 'head_controller/joint_trajectory')
         self.set_target_pub = p.publisher(PoseStamped, 'sim/set_target_pose')
         self.reset_client = p.client(Trigger, 'sim_bridge/reset')
+        self.approach_client = p.client(Trigger, 'gaze_controller/approach')
         self.param_clients = {n: p.client(SetParameters, f'{n}/set_parameters')
                               for n in ('sim_bridge', 'gaze_controller')}
         self.joints.wait(1, timeout=60.0)
@@ -339,6 +340,65 @@ def test_orbit_keeps_the_target_in_both_images_and_turns_the_base_less(rig):
             print_resources('hierarchy (symmetric eye pose)', h, sweep, h.symmetric_error())
         finally:
             rig.set_params('gaze_controller', strategy='virtual_mechanism')
+
+
+def test_approach_faces_the_target_drives_and_stops_short(rig):
+    # robot.md's approach scenario: 2.2 m away, 35 deg left, outside both fields of view.
+    t0 = rig.reset('approach')
+    wait_for(lambda: sum(v.get('target_lost') == '0' for v in rig.status_values(t0)) > 30,
+             60.0, 'the target found and tracked')
+    t_cmd = rig.wait_sim(1.0)
+    start = rig.robots.last().pose.position
+    response = rig.probe.call(rig.approach_client, Trigger.Request())
+    assert response.success, response.message
+
+    def arrived():
+        window = [m for m in rig.robots.snapshot()[-240:] if stamp(m) >= rig.now() - 1.0]
+        xy = np.array([(m.pose.position.x, m.pose.position.y) for m in window])
+        phases = [v.get('approach_phase') for v in rig.status_values(rig.now() - 0.2)]
+        return (len(xy) > 60 and np.hypot(xy[-1, 0] - start.x, xy[-1, 1] - start.y) > 0.5
+                and np.ptp(xy, axis=0).max() < 2e-3 and 'arrived' in phases)
+    wait_for(arrived, 90.0, 'the robot to arrive and stop')
+    t_end = rig.now()
+    s = rig.samples(t_cmd, t_end)
+    poses = {round(stamp(m), 4): m for m in rig.robots.snapshot()}
+    targets = {round(stamp(m), 4): m for m in rig.targets.snapshot()}
+    keys = [k for k in sorted(poses) if t_cmd <= k <= t_end and k in targets]
+    xy = np.array([(poses[k].pose.position.x, poses[k].pose.position.y) for k in keys])
+    ahead = np.array([target_in_base(targets[k], poses[k]) for k in keys])
+    t = np.array(keys)
+    dist = np.hypot(xy[:, 0] - xy[0, 0], xy[:, 1] - xy[0, 1])
+    i_drive = int(np.argmax(dist > 0.01))
+    bearing = math.atan2(ahead[i_drive, 1], ahead[i_drive, 0])
+    speed = np.hypot(*np.gradient(xy, t, axis=0).T)
+    driving = np.interp(s.t, t, speed) > 0.05
+    error = s.error()
+    print(f'\n[virtual_mechanism] approach: drove off at {math.degrees(bearing):.2f} deg, peak '
+          f'{speed.max():.3f} m/s, stopped {ahead[-1, 0]:.3f} m short; while driving error max '
+          f'{error[driving].max():.1f} px, p95 {np.percentile(error[driving], 95):.1f} px')
+    assert abs(bearing) <= math.radians(2.0), f'drove off at {math.degrees(bearing):.2f} deg'
+    assert speed.max() <= 1.0 * 1.02, speed.max()
+    assert abs(ahead[-1, 0] - 0.60) <= 0.03, ahead[-1, 0]
+    # robot.md: the target within +-50 px (u) and +-20 px (v) of where it should be; the
+    # mechanism centres it in both images.
+    offsets = np.abs(s.uv[driving] - CENTRE)
+    assert offsets[..., 0].max() <= 50.0 and offsets[..., 1].max() <= 20.0, offsets.max((0, 1))
+    assert rig.status_values(t_cmd)[-1]['mode'] == 'approach'
+    rig.set_params('gaze_controller', mode='track')
+
+
+def test_approach_without_the_base_joint_is_refused_with_the_reason(rig):
+    rig.set_params('gaze_controller', virtual_mechanism__include_base=False)
+    try:
+        results = rig.try_params('gaze_controller', mode='approach')
+        assert not results[0].successful and 'include_base' in results[0].reason, results
+        response = rig.probe.call(rig.approach_client, Trigger.Request())
+        assert not response.success and 'include_base' in response.message, response.message
+        t1 = rig.wait_sim(0.3)
+        status = rig.status_values(t1 - 0.2)
+        assert status and all(v['mode'] == 'track' for v in status)
+    finally:
+        rig.set_params('gaze_controller', virtual_mechanism__include_base=True)
 
 
 def test_same_wrong_model_in_perception_and_control_still_fixates(rig):

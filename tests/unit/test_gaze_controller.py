@@ -195,6 +195,21 @@ def test_mode_idle_holds_and_stops():
         c.set_mode('dance', 1.3)
 
 
+def test_a_mode_the_strategy_cannot_run_is_refused_and_nothing_changes():
+    still = {'strategy': 'virtual_mechanism', 'virtual_mechanism.include_base': False}
+    c = controller(**still)
+    with pytest.raises(ValueError, match='include_base'):
+        c.set_mode('approach', 1.2)
+    assert c.mode == 'track'
+    c = controller(strategy='virtual_mechanism')
+    c.set_mode('approach', 1.2)
+    with pytest.raises(ValueError, match='include_base'):
+        c.set_params({'virtual_mechanism.include_base': False})
+    assert c.params.get('virtual_mechanism.include_base', True) and c.mode == 'approach'
+    with pytest.raises(ValueError, match='include_base'):
+        controller(mode='approach', **still)
+
+
 def test_base_goal_is_relative_to_the_stamp_of_a_turning_base():
     """Images 0.1 s old on a turning base: every resent goal names the same target heading."""
     c = controller(mode='approach', actuation_lead=0.05)

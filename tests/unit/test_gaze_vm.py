@@ -343,3 +343,98 @@ def test_bad_input_is_refused_and_the_state_is_kept(model, target, q):
         strategy.solve(np.asarray(target, dtype=float), np.asarray(q, dtype=float),
                        BaseState(), 1 / RATE, 1.0)
     assert np.array_equal(strategy.controller.q_c, np.zeros(6))
+
+
+# -- approach mode ------------------------------------------------------------------------------
+
+
+def approach(model, strategy, world, duration, base_lag=0.1, speed_lag=0.3, report_speed=True):
+    """Closed loop of the strategy in approach mode on a world point (3,) m.
+
+    The base turns toward its yaw goal with a first-order lag and drives toward its forward
+    goal with another (at most 1 rad/s and 1 m/s); its forward speed reaches the strategy only
+    with ``report_speed``. Steppers and perception as in :func:`simulate`. Returns dict of
+    arrays: error (px, worse eye), distance (m, horizontal, from the neck axis), bearing (rad),
+    yaw / forward goals, phase (str)."""
+    q = np.zeros(6)
+    x = y = heading = 0.0
+    yaw_rate = speed = 0.0
+    head_velocity = np.zeros(6)
+    strategy.reset(q)
+    dt = 1.0 / RATE
+    out = {k: [] for k in ('error', 'distance', 'bearing', 'yaw', 'forward', 'phase')}
+
+    def in_base(point, x, y, heading):
+        return rot_z(-heading) @ (point - np.array([x, y, 0.0]))
+
+    for k in range(int(duration * RATE)):
+        # As the controller does: target and base predicted to the end of the cycle.
+        h1 = heading + yaw_rate * dt
+        x1, y1 = x + speed * dt * np.cos(heading), y + speed * dt * np.sin(heading)
+        cmd = strategy.solve(in_base(world, x1, y1, h1), q, BaseState(
+            mode='approach', yaw_rate=yaw_rate, forward_velocity=speed if report_speed else 0.0,
+            head_velocity=tuple(head_velocity), target_velocity=(0.0, 0.0, 0.0), lead=dt),
+            0.0 if k == 0 else dt, k * dt)
+        moved = np.clip(cmd.head - q, -model.max_velocity * dt, model.max_velocity * dt)
+        q = q + moved
+        head_velocity = moved / dt
+        yaw_rate = float(np.clip(cmd.base_yaw / base_lag, -1.0, 1.0))
+        speed = float(np.clip(cmd.base_forward / speed_lag, 0.0, 1.0))
+        heading += yaw_rate * dt
+        x, y = x + speed * dt * np.cos(heading), y + speed * dt * np.sin(heading)
+        p = in_base(world, x, y, heading)
+        uv = model.project_both(q, p)
+        out['error'].append(max(np.linalg.norm(uv[0] - CENTRE), np.linalg.norm(uv[1] - CENTRE)))
+        out['distance'].append(np.hypot(p[0], p[1]))
+        out['bearing'].append(np.arctan2(p[1], p[0]))
+        out['yaw'].append(cmd.base_yaw)
+        out['forward'].append(cmd.base_forward)
+        out['phase'].append(cmd.diagnostics['approach_phase'])
+    return {k: np.array(v) for k, v in out.items()}
+
+
+@pytest.mark.parametrize('null_space', ['posture', 'nod', 'none'])
+def test_approach_faces_the_target_then_drives_straight_and_stops_short(model, null_space):
+    """robot.md's approach scenario: 2.2 m away, 35 deg left; stop 0.6 m short of it."""
+    params = default_params()
+    params['virtual_mechanism.null_space'] = null_space
+    params['approach_distance'] = 0.6
+    strategy = make_strategy('virtual_mechanism', model, params)
+    world = np.array([2.2 * np.cos(35 * DEG), 2.2 * np.sin(35 * DEG), 1.0])
+    run = approach(model, strategy, world, 12.0)
+    phases = [p for i, p in enumerate(run['phase']) if i == 0 or p != run['phase'][i - 1]]
+    assert phases == ['turn', 'drive', 'arrived'], phases
+    driving = run['phase'] == 'drive'
+    first = int(np.argmax(driving))
+    tolerance = params['virtual_mechanism.face_tolerance']
+    assert abs(run['bearing'][first - 1]) <= tolerance + 1e-9
+    assert np.all(run['yaw'][driving] == 0.0), 'the base turns while it drives'
+    assert np.all(run['forward'][~driving] == 0.0), 'the base drives before it faces'
+    assert np.all(np.abs(run['bearing'][driving]) <= 3 * tolerance)
+    assert run['distance'][-1] == pytest.approx(0.6, abs=0.02)
+    # the eyes stay on the target through the turn and the drive (after the first saccade)
+    settled = np.arange(len(run['error'])) >= 1.5 * RATE
+    assert run['error'][settled].max() <= 10.0, run['error'][settled].max()
+
+
+def test_approach_drive_feeds_the_base_speed_forward_to_the_eyes(model):
+    """The base's translation is not a joint: without its speed the eyes lag the drive."""
+    world = np.array([2.5, 0.0, 1.0])
+    errors = {}
+    for report_speed in (True, False):
+        strategy = make_strategy('virtual_mechanism', model, default_params())
+        run = approach(model, strategy, world, 4.0, report_speed=report_speed)
+        driving = (run['phase'] == 'drive') & (np.arange(len(run['error'])) >= 1.0 * RATE)
+        assert driving.sum() > RATE, 'no drive after the first saccade'
+        errors[report_speed] = run['error'][driving].max()
+    assert errors[True] < 0.5 * errors[False], errors
+
+
+def test_approach_needs_the_base_joint(model):
+    params = default_params()
+    params['virtual_mechanism.include_base'] = False
+    strategy = make_strategy('virtual_mechanism', model, params)
+    strategy.check_mode('track')
+    with pytest.raises(ValueError, match='include_base'):
+        strategy.check_mode('approach')
+    make_strategy('virtual_mechanism', model, default_params()).check_mode('approach')

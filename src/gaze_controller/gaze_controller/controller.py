@@ -448,6 +448,7 @@ class GazeController:
             raise ValueError(f"parameter 'mode': {self.mode!r} not one of {list(MODES)}")
         self.strategy_name = str(self.params.get('strategy', 'hierarchy'))
         self.strategy = make_strategy(self.strategy_name, model, self.params)
+        self.strategy.check_mode(self.mode)
         self.joints = JointBuffer(ALL_JOINTS, duration=3.0, max_extrapolation=0.1)
         self.odometry = BaseOdometry(base.wheel_radius, base.wheel_separation,
                                      max_wheel_step=2.0 * base.wheel_max_velocity * 0.5)
@@ -487,6 +488,7 @@ class GazeController:
             raise ValueError(f'mode {mode!r} not one of {list(MODES)}')
         if mode == self.mode:
             return None
+        self.strategy.check_mode(mode)
         self.mode = mode
         self._needs_reset = True
         self._heading_lock = None
@@ -497,12 +499,14 @@ class GazeController:
             return self._hold(now, 'mode idle', always_stop=True)
         return None
 
-    def set_params(self, params):
-        """Apply changed parameters: rebuilds the strategy (``ValueError`` if refused)."""
+    def set_params(self, params, mode=None):
+        """Apply changed parameters: rebuilds the strategy (``ValueError`` if refused, also
+        when it cannot run ``mode``, the current mode by default)."""
         merged = dict(self.params)
         merged.update(params)
         name = str(merged.get('strategy', 'hierarchy'))
         strategy = make_strategy(name, self.model, merged)
+        strategy.check_mode(self.mode if mode is None else mode)
         cfg = ControllerConfig.from_params(merged)
         check_search(cfg, self.model)
         self.params, self.cfg, self.strategy, self.strategy_name = merged, cfg, strategy, name

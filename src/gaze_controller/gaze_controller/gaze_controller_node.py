@@ -144,11 +144,15 @@ class GazeControllerNode(Node):
             changes[param.name] = value
         mode = changes.pop('mode', None)
         others = {k: v for k, v in changes.items() if k in self.core.params}
+        try:
+            if others:
+                self.core.set_params(others, mode=mode)
+            elif mode is not None:
+                self.core.strategy.check_mode(mode)
+        except ValueError as exc:
+            self.get_logger().warning(f'parameters refused: {exc}')
+            return SetParametersResult(successful=False, reason=str(exc))
         if others:
-            try:
-                self.core.set_params(others)
-            except ValueError as exc:
-                return SetParametersResult(successful=False, reason=str(exc))
             self.get_logger().info('parameters changed: ' + ', '.join(
                 f'{k} = {v!r}' for k, v in others.items()))
         if mode is not None:

@@ -31,7 +31,8 @@ import math
 
 from .eye_pose import EYE_POLICIES, eye_pose
 from .geometry import HeadGeometry
-from .strategy import GazeCommand, GazeStrategy, ParameterSpec, register_strategy
+from .strategy import (approach_parameters, ApproachPhases, GazeCommand, GazeStrategy,
+                       ParameterSpec, register_strategy)
 
 __all__ = [
     'ramp_position',
@@ -266,14 +267,7 @@ class HierarchyStrategy(GazeStrategy):
         _spec('base_max_lead', 0.2, 'track: largest heading the turning base is asked to be '
               'ahead of where it is (the reference waits for a base that cannot follow)',
               'rad', 0.001, 1.5),
-        _spec('face_tolerance', 1.0 * _DEG, 'approach: bearing of the target (and neck pan) '
-              'below which the robot counts as facing it and starts driving', 'rad',
-              0.001, 0.2),
-        _spec('approach_max_yaw', 20.0 * _DEG, 'approach: largest base rotation per goal, so '
-              'the base turns no faster than the eyes can follow (0: no limit)', 'rad',
-              0.0, 3.2),
-        _spec('approach_stop_tolerance', 0.01, 'approach: remaining distance below which the '
-              'robot counts as arrived and holds', 'm', 0.0, 0.2),
+        *approach_parameters('hierarchy.'),
         _spec('eye_head_lead', 0.05, 'the eyes are solved for the neck pose this far ahead '
               'on its stepper profile toward its command (0: the measured pose)', 's',
               0.0, 0.5),
@@ -294,7 +288,8 @@ class HierarchyStrategy(GazeStrategy):
         # it (None while the base level is not engaged).
         self._heading = 0.0
         self._turn_ref = None
-        self._phase = 'turn'
+        self._phases = ApproachPhases(self.cfg.face_tolerance, self.cfg.stop_tolerance,
+                                      self.cfg.approach_max_yaw)
         self._mode = None
         self._eye_ref = (0.0, 0.0)
         self._neck_speed = (float(model.max_velocity[0]), float(model.max_velocity[1]))
@@ -309,7 +304,7 @@ class HierarchyStrategy(GazeStrategy):
         self._head = (hp, ht)
         self._pan_active = self._tilt_active = self._base_active = False
         self._turn_ref = None
-        self._phase = 'turn'
+        self._phases.reset()
         self._mode = None
         self._eye_ref = (0.5 * (lp + rp), 0.5 * (lt + rt))
 
@@ -490,11 +485,11 @@ class HierarchyStrategy(GazeStrategy):
             self._heading += base_state.yaw_rate * dt
         self._head_velocity = base_state.head_velocity
         if mode != self._mode:
-            self._phase = 'turn'
+            self._phases.reset()
             self._base_active = False
             self._turn_ref = None
             self._mode = mode
-        if mode == 'approach' and self._phase != 'arrived':
+        if mode == 'approach' and self._phases.phase != 'arrived':
             return self._approach(p_robot, hp_meas, ht_meas, base_state)
 
         hp, ht = self._head
@@ -588,25 +583,11 @@ class HierarchyStrategy(GazeStrategy):
         self._pan_active = False
         self._head = (0.0, ht_cmd)
         facing = abs(bearing) <= cfg.face_tolerance and abs(hp_meas) <= cfg.face_tolerance
-        remaining = forward - cfg.approach_distance
-        yaw, fwd = 0.0, 0.0
-        if self._phase == 'drive' and abs(bearing) > 3.0 * cfg.face_tolerance:
-            self._phase = 'turn'
-        if self._phase == 'turn':
-            if facing and abs(base_state.yaw_rate) < 0.05:
-                self._phase = 'drive'
-            else:
-                yaw = bearing
-                if cfg.approach_max_yaw > 0.0:
-                    yaw = max(-cfg.approach_max_yaw, min(cfg.approach_max_yaw, yaw))
-        if self._phase == 'drive':
-            if remaining <= cfg.stop_tolerance:
-                self._phase = 'arrived'
-            else:
-                fwd = remaining
+        phase, yaw, fwd = self._phases.update(bearing, forward - cfg.approach_distance,
+                                              base_state.yaw_rate, facing)
         return self._command(p_robot, hp_meas, ht_meas, 0.0, ht_cmd, yaw, fwd,
                              gammas=(math.atan2(p_head[0], p_head[2]), gamma_t),
-                             phase=self._phase)
+                             phase=phase)
 
 
 register_strategy('hierarchy', HierarchyStrategy)

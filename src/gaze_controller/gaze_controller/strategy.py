@@ -25,6 +25,7 @@ the target was measured (``base_driver/goal`` semantics): ``base_yaw`` about z (
 
 from dataclasses import dataclass, field
 import importlib
+import math
 
 import numpy as np
 
@@ -34,6 +35,8 @@ __all__ = [
     'BaseState',
     'GazeCommand',
     'GazeStrategy',
+    'ApproachPhases',
+    'approach_parameters',
     'STRATEGIES',
     'STRATEGY_MODULES',
     'register_strategy',
@@ -143,6 +146,10 @@ class GazeStrategy:
         self.model = model
         self.params = dict(params)
 
+    def check_mode(self, mode):
+        """Raise ``ValueError`` saying why if this strategy, as configured, cannot run ``mode``
+        (``track``, ``approach`` or ``idle``); the node then refuses the mode."""
+
     def reset(self, q_measured):
         """Forget any internal state and continue from the measured head joints (6,) (rad)."""
 
@@ -168,6 +175,83 @@ class GazeStrategy:
         GazeCommand
         """
         raise NotImplementedError
+
+
+def approach_parameters(prefix):
+    """The parameters of :class:`ApproachPhases`, named ``<prefix><name>`` for a strategy."""
+    return (
+        ParameterSpec(prefix + 'face_tolerance', math.radians(1.0), 'approach: bearing of the '
+                      'target (and whatever else the strategy requires, such as the neck pan) '
+                      'below which the robot counts as facing it and starts driving', 'rad',
+                      0.001, 0.2),
+        ParameterSpec(prefix + 'approach_max_yaw', math.radians(20.0), 'approach: largest '
+                      'base rotation per goal, so the base turns no faster than the eyes can '
+                      'follow (0: no limit)', 'rad', 0.0, 3.2),
+        ParameterSpec(prefix + 'approach_stop_tolerance', 0.01, 'approach: remaining distance '
+                      'below which the robot counts as arrived and holds', 'm', 0.0, 0.2),
+    )
+
+
+class ApproachPhases:
+    """The phases of ``approach`` mode (gaze_math A.7) and their base goals, for any strategy.
+
+    ``turn`` until the robot faces the target (``facing``: its bearing, and whatever else the
+    strategy requires, within ``face_tolerance``) and the base has stopped turning: the goal
+    is the bearing, at most ``max_yaw`` per goal. Then ``drive`` straight the remaining
+    distance, back to ``turn`` if the bearing grows past ``REFACE_FACTOR`` times the
+    tolerance. ``arrived`` once the remaining distance is within ``stop_tolerance``: a zero
+    goal, kept until :meth:`reset` (a new approach).
+    """
+
+    #: Base yaw rate (rad/s) below which the base counts as no longer turning.
+    TURNED_RATE = 0.05
+    #: A driving robot turns again when the bearing exceeds this many face tolerances.
+    REFACE_FACTOR = 3.0
+
+    def __init__(self, face_tolerance, stop_tolerance, max_yaw=0.0):
+        self.face_tolerance = float(face_tolerance)
+        self.stop_tolerance = float(stop_tolerance)
+        self.max_yaw = float(max_yaw)
+        self.phase = 'turn'
+
+    @classmethod
+    def from_params(cls, params, prefix):
+        """From the values of :func:`approach_parameters` ``(prefix)`` in ``params``."""
+        value = {spec.name[len(prefix):]: float(params.get(spec.name, spec.default))
+                 for spec in approach_parameters(prefix)}
+        return cls(value['face_tolerance'], value['approach_stop_tolerance'],
+                   value['approach_max_yaw'])
+
+    def reset(self):
+        """Start over: turn first."""
+        self.phase = 'turn'
+
+    def update(self, bearing, remaining, yaw_rate, facing=None):
+        """This cycle's ``(phase, base_yaw, base_forward)``.
+
+        ``bearing`` (rad, positive left) of the target from the base, ``remaining`` (m) the
+        distance still to drive, ``yaw_rate`` (rad/s) the measured base rate; ``facing``
+        overrides the bearing test (None: ``|bearing| <= face_tolerance``). The goal is
+        relative to the base at the target's instant (``GazeCommand`` semantics).
+        """
+        if self.phase == 'arrived':
+            return self.phase, 0.0, 0.0
+        if facing is None:
+            facing = abs(bearing) <= self.face_tolerance
+        if self.phase == 'drive' and abs(bearing) > self.REFACE_FACTOR * self.face_tolerance:
+            self.phase = 'turn'
+        if self.phase == 'turn' and facing and abs(yaw_rate) < self.TURNED_RATE:
+            self.phase = 'drive'
+        if self.phase == 'drive' and remaining <= self.stop_tolerance:
+            self.phase = 'arrived'
+        if self.phase == 'turn':
+            yaw = bearing
+            if self.max_yaw > 0.0:
+                yaw = max(-self.max_yaw, min(self.max_yaw, yaw))
+            return self.phase, yaw, 0.0
+        if self.phase == 'drive':
+            return self.phase, 0.0, remaining
+        return self.phase, 0.0, 0.0
 
 
 #: Registered strategies by name.

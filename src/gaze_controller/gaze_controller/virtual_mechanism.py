@@ -65,13 +65,22 @@ Design decisions:
   the heavier neck tilt is partly undone by itself. ``project_null_space = False`` adds the
   secondary rates unprojected and leaves the neck's motion a disturbance (paper 001's "no
   redundancy exploitation" case).
+* Approach mode (A.7): the base goals are the hierarchy's (:class:`~.strategy.ApproachPhases`:
+  turn to face the target, then drive straight, stop ``approach_distance`` short of it). The
+  mechanism keeps the fixation with the base as a slow joint at its measured rate, the way it
+  absorbs the base's lag in tracking. The base's translation is not a joint of the tree: the
+  target's velocity relative to the base includes the base's measured forward speed, so the
+  eyes and the neck follow the target the drive brings closer (the same holds for a base a
+  user drives with ``cmd_vel`` while the mechanism tracks).
 """
 
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
-from .strategy import GazeCommand, GazeStrategy, ParameterSpec, register_strategy
+from .strategy import (approach_parameters, ApproachPhases, GazeCommand, GazeStrategy,
+                       ParameterSpec, register_strategy)
 
 __all__ = [
     'NULL_SPACE_TASKS',
@@ -423,15 +432,22 @@ class VirtualMechanismController:
         return np.minimum(lo, 0.0), np.maximum(hi, 0.0)
 
     def step(self, target_base, q_measured, dt, yaw_rate=0.0, target_velocity=None, lead=0.0,
-             head_velocity=None):
+             head_velocity=None, forward_velocity=0.0, base='track'):
         """One control cycle; returns a :class:`VmStep`.
 
         ``target_base`` (3,) m in base_link at the instant the commands act, ``lead`` s after
         the newest joint state; ``q_measured`` (6,) rad and ``head_velocity`` (6,) rad/s (None:
         unknown) of that joint state; ``dt`` s since the previous cycle; ``yaw_rate`` the
-        measured base yaw rate (rad/s); ``target_velocity`` (3,) m/s the target's own velocity
-        in the same base_link axes (None: still).
+        measured base yaw rate (rad/s) and ``forward_velocity`` its speed along x (m/s: not a
+        joint of the tree, so the target moves the other way relative to it);
+        ``target_velocity`` (3,) m/s the target's own velocity in the same base_link axes (None:
+        still). ``base`` says who moves the base: ``'track'`` this controller (a joint of the
+        tree), ``'external'`` someone else (approach mode's goals): it is then a slow joint at
+        its measured rate that the eyes and the neck absorb, and the goal returned is zero.
         """
+        if base not in ('track', 'external'):
+            raise ValueError(f"base must be 'track' or 'external', got {base!r}")
+        external = base == 'external' and self.include_base
         target_base = np.asarray(target_base, dtype=float)
         q_measured = np.asarray(q_measured, dtype=float)
         dt = min(max(float(dt), 0.0), self.max_dt)
@@ -459,6 +475,9 @@ class VirtualMechanismController:
                                 self.model.lower[:2], self.model.upper[:2])
 
         r_dot = np.zeros(3) if target_velocity is None else np.asarray(target_velocity, float)
+        # The base's own translation is not a joint of the tree: relative to base_link the
+        # target moves back by it.
+        r_dot = r_dot - np.array([float(forward_velocity), 0.0, 0.0])
         r = target_base
         if self.lengths is None:
             self.lengths = self._lengths_towards(self.q_c, r)
@@ -476,6 +495,8 @@ class VirtualMechanismController:
         null_rate, prescribed = self._null_rates(q_vm, self.phase_time, r)
         period = dt if dt > 0.0 else 1.0 / 30.0
         lo, hi = self._rate_bounds(period)
+        if external:
+            lo[0] = hi[0] = float(np.clip(yaw_rate, lo[0], hi[0]))
         solve = dict(project=self.project_null_space,
                      sigma_threshold=self.singular_threshold * self._sigma_nominal,
                      max_damping=self.max_damping * self._sigma_nominal)
@@ -508,10 +529,12 @@ class VirtualMechanismController:
             fast[slow] = False
             saturated[fast] = fast_saturated[fast]
         base_rate = float(command[0]) if self.include_base else 0.0
-        holding = abs(base_rate) < self.base_min_rate and abs(yaw_rate) < self.base_min_rate
+        holding = external or (abs(base_rate) < self.base_min_rate
+                               and abs(yaw_rate) < self.base_min_rate)
         if holding:
             # A base share too small to matter would only make the base creep a driver
-            # deadband at a time, each creep a jump in the images: the base holds.
+            # deadband at a time, each creep a jump in the images: the base holds. A base
+            # moved by someone else gets no goal from here either.
             base_rate = 0.0
             self.commanded_heading = frame_heading
         if dt > 0.0:
@@ -548,8 +571,9 @@ class VirtualMechanismStrategy(GazeStrategy):
     """Strategy ``virtual_mechanism``: :class:`VirtualMechanismController` behind the interface.
 
     With ``virtual_mechanism.joint_offsets`` non-zero the controller uses a deliberately wrong
-    model (``HeadModel(joint_offsets=...)``), as in paper 001 section 3.1.2. Only in-situ
-    tracking: the base may rotate but never drives (``base_forward`` is always 0).
+    model (``HeadModel(joint_offsets=...)``), as in paper 001 section 3.1.2. In ``track``
+    mode the base may rotate but never drives (``base_forward`` is 0); ``approach`` turns it to
+    face the target, then drives straight and stops ``approach_distance`` short of it.
     """
 
     PARAMETERS = (
@@ -586,6 +610,7 @@ class VirtualMechanismStrategy(GazeStrategy):
         ParameterSpec(_P + 'base_follow_deadzone', 0.2617993877991494, 'Target azimuth the '
                       'head covers without the base posture pulling the base (15 deg)',
                       unit='rad', min_value=0.0, max_value=1.5),
+        *approach_parameters(_P),
         ParameterSpec(_P + 'project_null_space', True,
                       'Project the null-space rates with N; false adds them as they are, so '
                       'they disturb the fixation (comparison case of paper 001 section 3.3)'),
@@ -659,10 +684,21 @@ class VirtualMechanismStrategy(GazeStrategy):
             raise ValueError(f'{_P}*: {exc}') from None
         self.control_model = model
         self._names = vm_joint_names(include_base)
+        self.approach_distance = float(self.params.get('approach_distance', 0.6))
+        self._phases = ApproachPhases.from_params(self.params, _P)
+        self._mode = None
+
+    def check_mode(self, mode):
+        """``approach`` needs the base yaw joint (``include_base``) to face the target."""
+        if mode == 'approach' and not self.controller.include_base:
+            raise ValueError(f"mode 'approach' needs {_P}include_base true: with the base "
+                             'kept still the robot cannot turn to the target and drive to it')
 
     def reset(self, q_measured):
         """Continue from the measured head joints (6,) (rad) without a jump."""
         self.controller.reset(q_measured)
+        self._phases.reset()
+        self._mode = None
 
     def solve(self, target_base, q_measured, base_state, dt, t):
         """One control cycle (see :meth:`GazeStrategy.solve`)."""
@@ -683,8 +719,20 @@ class VirtualMechanismStrategy(GazeStrategy):
             head_velocity = np.asarray(head_velocity, dtype=float)
             if head_velocity.shape != (6,) or not np.all(np.isfinite(head_velocity)):
                 head_velocity = None
+        if base_state.mode != self._mode:
+            self._phases.reset()
+            self._mode = base_state.mode
+        base, yaw, forward, phase = 'track', 0.0, 0.0, ''
+        if base_state.mode == 'approach' and self.controller.include_base:
+            # The approach's goals move the base; the mechanism keeps the fixation with the
+            # base at its measured rate.
+            phase, yaw, forward = self._phases.update(
+                math.atan2(target_base[1], target_base[0]),
+                float(target_base[0]) - self.approach_distance, base_state.yaw_rate)
+            base = 'external'
         step = self.controller.step(target_base, q_measured, dt, base_state.yaw_rate, velocity,
-                                    base_state.lead, head_velocity)
+                                    base_state.lead, head_velocity,
+                                    base_state.forward_velocity, base)
         moved = np.abs(step.head - before)
         step_size = self.control_model.step
         if self.controller.include_base and abs(step.base_yaw) > step_size[0]:
@@ -705,7 +753,13 @@ class VirtualMechanismStrategy(GazeStrategy):
             + ('' if self.controller.project_null_space else ' (unprojected)'),
             'vm_saturated': ','.join(saturated),
         }
-        return GazeCommand(head=step.head, base_yaw=float(step.base_yaw), base_forward=0.0,
+        base_yaw = float(step.base_yaw)
+        if phase:
+            diagnostics['approach_phase'] = phase
+            base_yaw = yaw
+            if yaw != 0.0 or forward != 0.0:
+                level = 'base'
+        return GazeCommand(head=step.head, base_yaw=base_yaw, base_forward=forward,
                            level=level, diagnostics=diagnostics)
 
 
