@@ -105,8 +105,8 @@ class Rig:
         ]
         p = self.probe = Probe(d, name='gaze_hierarchy_probe')
         self.joints = p.recorder(JointState, 'joint_states', qos=SENSOR_RECORD_QOS)
-        self.targets = p.recorder(PoseStamped, 'sim/target_pose')
-        self.robots = p.recorder(PoseStamped, 'sim/robot_pose')
+        self.targets = p.recorder(PoseStamped, 'sim/target_pose', qos=SENSOR_RECORD_QOS)
+        self.robots = p.recorder(PoseStamped, 'sim/robot_pose', qos=SENSOR_RECORD_QOS)
         self.points = p.recorder(PointStamped, 'target/point')
         self.goals = p.recorder(PoseStamped, 'base_driver/goal')
         self.status = p.recorder(DiagnosticArray, 'gaze/status')
@@ -198,6 +198,9 @@ class Rig:
     def samples(self, t0, t1=math.inf):
         """Ground truth at every joint state with t0 <= stamp <= t1."""
         js = [m for m in self.joints.snapshot() if t0 <= stamp(m) <= t1]
+        if js:
+            for rec in (self.targets, self.robots):
+                rec.wait_stamp(stamp(js[-1]))
         targets = {round(stamp(m), 4): m for m in self.targets.snapshot()}
         robots = {round(stamp(m), 4): m for m in self.robots.snapshot()}
         rows = []

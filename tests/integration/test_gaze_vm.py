@@ -110,8 +110,8 @@ class Rig:
         }
         p = self.probe = Probe(d, name='gaze_vm_probe')
         self.joints = p.recorder(JointState, 'joint_states', qos=SENSOR_RECORD_QOS)
-        self.targets = p.recorder(PoseStamped, 'sim/target_pose')
-        self.robots = p.recorder(PoseStamped, 'sim/robot_pose')
+        self.targets = p.recorder(PoseStamped, 'sim/target_pose', qos=SENSOR_RECORD_QOS)
+        self.robots = p.recorder(PoseStamped, 'sim/robot_pose', qos=SENSOR_RECORD_QOS)
         self.status = p.recorder(DiagnosticArray, 'gaze/status')
         self.commands = p.recorder(JointTrajectory, 'head_controller/joint_trajectory')
         self.set_target_pub = p.publisher(PoseStamped, 'sim/set_target_pose')
@@ -181,12 +181,16 @@ class Rig:
 
     def samples(self, t0, t1=math.inf):
         """Ground truth at every joint state with t0 <= stamp <= t1."""
+        js = [m for m in self.joints.snapshot() if t0 <= stamp(m) <= t1]
+        if js:
+            for rec in (self.targets, self.robots):
+                rec.wait_stamp(stamp(js[-1]))
         targets = {round(stamp(m), 4): m for m in self.targets.snapshot()}
         robots = {round(stamp(m), 4): m for m in self.robots.snapshot()}
         rows = []
-        for m in self.joints.snapshot():
+        for m in js:
             key = round(stamp(m), 4)
-            if not t0 <= stamp(m) <= t1 or key not in targets or key not in robots:
+            if key not in targets or key not in robots:
                 continue
             q = head_joints(m)
             uv = model().project_both(q, target_in_base(targets[key], robots[key]))

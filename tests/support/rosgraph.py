@@ -245,6 +245,17 @@ class Recorder:
                  f'{count} message(s) on {self.subscription.topic_name}')
         return self.last()
 
+    def wait_stamp(self, t, timeout=10.0):
+        """Block until a message stamped ``t`` (s) or later arrived (header stamps).
+
+        Streams published together reach a busy probe at different times: a window joined
+        across them is complete only once each has caught up with its end."""
+        def caught_up():
+            msg = self.last()
+            return msg is not None and (msg.header.stamp.sec
+                                        + 1e-9 * msg.header.stamp.nanosec) >= t - 1e-6
+        wait_for(caught_up, timeout, f'{self.subscription.topic_name} stamped {t:.3f} s')
+
 
 def wait_for(predicate, timeout, what='condition', period=0.02):
     """Poll ``predicate`` until true; ``TimeoutError`` naming ``what`` after ``timeout`` s."""

@@ -415,9 +415,9 @@ def test_clock_restart_starts_over():
     assert out.setpoints == (0.0, 0.0) and core.mode == IDLE
 
 
-def stream_goals(rig, heading_at, duration, noise=0.0, seed=0):
+def stream_goals(rig, heading_at, duration, noise=0.0, seed=0, gap=None):
     """Resend turn-only goals at 30 Hz toward ``heading_at(t)``, computed from the true pose
-    50 ms before (the controller's latency)."""
+    50 ms before (the controller's latency); none while ``gap[0] <= t < gap[1]``."""
     rng = np.random.default_rng(seed)
     history = []
     state = {'next': rig.t}
@@ -427,6 +427,8 @@ def stream_goals(rig, heading_at, duration, noise=0.0, seed=0):
         if r.t < state['next'] or len(history) < 4:
             return
         state['next'] += 1.0 / 30.0
+        if gap is not None and gap[0] <= r.t < gap[1]:
+            return
         stamp, (_, _, theta) = history[-4]
         assert r.core.on_goal(r.t, stamp, heading_at(stamp) - theta + rng.normal(0.0, noise),
                               0.0)[0]
@@ -460,6 +462,20 @@ def test_resent_goals_of_a_moving_heading_are_followed_without_chatter():
     overrun = (rate * (SETTINGS.goal_stream_timeout + TICK) +
                rate ** 2 / (2 * LIMITS.yaw_acceleration))
     assert 0.0 <= rig.pose[2] - end_heading < overrun + math.radians(0.2)
+
+
+def test_a_gap_in_the_stream_shorter_than_its_timeout_does_not_slow_the_base():
+    # The sender stalls for 0.22 s (goal_stream_timeout 0.3 s): too few goals are left in
+    # the rate window for a line of their own, but they lie on the one found before.
+    rig = Rig()
+    t0, rate = rig.t, math.radians(10.0)
+    gap = (t0 + 2.5, t0 + 2.72)
+    assert gap[1] - gap[0] < SETTINGS.goal_stream_timeout
+    stream_goals(rig, lambda t: math.radians(20.0) + rate * (t - t0), 4.0, noise=0.0005,
+                 gap=gap)
+    c = np.array(rig.commands)
+    late = c[(c[:, 0] > t0 + 2.0) & (c[:, 0] < t0 + 4.0)]
+    assert np.all(np.abs(late[:, 4] - rate) < 0.5 * rate), np.degrees(late[:, 4]).min()
 
 
 def test_noisy_goals_of_a_heading_at_rest_do_not_move_the_base():

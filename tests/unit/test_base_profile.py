@@ -255,6 +255,18 @@ def test_rate_estimator_finds_a_steady_stream():
     assert est.line(last + latency + 0.2) is None and est.ended(last + latency + 0.2)
 
 
+def test_rate_estimator_confirms_a_known_line_with_too_few_samples_for_its_own():
+    est = estimator()
+    assert not est.agrees(0.2, 1.0, 10.0)                    # no samples: nothing confirmed
+    for t in (10.0, 10.3):                                   # a gap: two samples in 0.3 s
+        est.add(t, 1.0 + 0.2 * (t - 10.0), t)
+    assert est.line(10.3) is None
+    assert est.agrees(0.2, 1.0, 10.0) and est.agrees(0.2, 1.06, 10.3)
+    assert not est.agrees(0.0, 1.0, 10.0)                    # at rest: 0.06 rad off
+    est.add(10.33, 1.5, 10.33)                               # a jump
+    assert not est.agrees(0.2, 1.0, 10.0)
+
+
 @pytest.mark.parametrize('kind', ['step', 'at rest', 'too few', 'too fast', 'scattered'])
 def test_rate_estimator_sees_no_motion_where_there_is_none(kind):
     est = estimator()

@@ -24,7 +24,9 @@ Goal semantics (``base_driver/goal``, geometry_msgs/PoseStamped)
   stream whose resolved headings advance steadily (a line within ``goal_rate_tolerance`` over
   ``goal_rate_window``, at least 0.01 rad/s and at most half of ``max_yaw_rate``) are a moving
   heading: the base turns at that rate onto the line instead of landing on each goal and
-  starting again, which would make it chatter. When the stream stops for
+  starting again, which would make it chatter. A gap shorter than ``goal_stream_timeout``
+  (a sender that stalled) keeps the line as long as the goals around it lie on it, though they
+  are too few for a line of their own. When the stream stops for
   ``goal_stream_timeout`` the base brakes at ``yaw_acceleration`` and stays where it stops
   (beyond the last goal by up to rate x (timeout + latency), never turning back). A goal with
   a distance, a jump, or a heading at rest ends tracking at once.
@@ -559,6 +561,13 @@ class BaseDriverCore:
         # does not make the base twitch. When the stream ends, the base brakes where it can
         # and stays (it does not turn back by what it tracked ahead).
         line = self.heading_tracker.line(now)
+        if line is None and self.tracking is not None and not self.heading_tracker.ended(now):
+            c_rate, c_heading, c_time = self.tracking
+            if self.heading_tracker.agrees(c_rate, c_heading, c_time):
+                # A gap in the stream (a sender that stalled for less than the stream timeout)
+                # leaves too few samples for a line, but those there lie on the committed one.
+                self.target = (c_heading + c_rate * (now - c_time),) + self.target[1:]
+                return c_rate
         if line is None:
             if self.tracking is not None:
                 if self.heading_tracker.ended(now):

@@ -272,6 +272,18 @@ class RateEstimator:
         """True when no sample arrived in the last ``timeout`` s."""
         return self._received is None or now - self._received > self.timeout
 
+    def agrees(self, rate, value, at):
+        """True when the samples lie on the line through ``value`` at ``at`` (s) with slope
+        ``rate`` (RMS within ``tolerance``). After a gap in the stream the samples of the
+        window may be too few for a line of their own but still confirm the one found before
+        it."""
+        if not self._samples:
+            return False
+        t = np.array([ti for ti, _ in self._samples])
+        v = np.array([vi for _, vi in self._samples])
+        residual = math.sqrt(float(np.mean((v - (value + rate * (t - at))) ** 2)))
+        return residual <= self.tolerance
+
     def line(self, now):
         """``(rate, value at now)`` of the samples' line, or None when they make none."""
         if len(self._samples) < self.min_samples or self.ended(now):
