@@ -121,9 +121,15 @@ class Suite:
         return max(stamps, default=-1.0)
 
     def wait_still(self, hold=1.0, timeout=40.0):
-        """Until no joint moved more than a step over the last ``hold`` sim seconds."""
+        """Until no joint moved more than a step over the last ``hold`` sim seconds, all of
+        them after the gaze controller's first head command (a head at home that nothing
+        commanded yet is not holding on the target)."""
         def still():
-            recent = self.head_positions(since=self.now() - hold)
+            commands = self.commands.snapshot()
+            since = self.now() - hold
+            if not commands or since < sec(commands[0].header.stamp):
+                return False
+            recent = self.head_positions(since=since)
             if len(recent) < 0.5 * hold * 120:
                 return False
             span = recent.max(axis=0) - recent.min(axis=0)
