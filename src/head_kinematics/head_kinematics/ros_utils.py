@@ -14,7 +14,6 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
 from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
@@ -340,9 +339,11 @@ def run_node(node_factory, args=None):
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except _rclpy_impl.RCLError:
-        # Ctrl-C shuts the context down while a callback may still be publishing; that
-        # callback then fails with "context is invalid". Only then is the error expected.
+    except Exception:
+        # Ctrl-C shuts the context down under the executor's feet: a callback still
+        # publishing fails with "context is invalid" (RCLError), a take in progress with a
+        # RuntimeError from the bindings. Once the context is down that is the shutdown, not
+        # an error; while it is up, everything is raised.
         if rclpy.ok():
             raise
     finally:
