@@ -272,17 +272,19 @@ class RateEstimator:
         """True when no sample arrived in the last ``timeout`` s."""
         return self._received is None or now - self._received > self.timeout
 
+    def _residual(self, rate, value, at):
+        """RMS distance of the samples from the line through ``value`` at ``at`` (s) with
+        slope ``rate``."""
+        t = np.array([ti for ti, _ in self._samples])
+        v = np.array([vi for _, vi in self._samples])
+        return math.sqrt(float(np.mean((v - (value + rate * (t - at))) ** 2)))
+
     def agrees(self, rate, value, at):
         """True when the samples lie on the line through ``value`` at ``at`` (s) with slope
         ``rate`` (RMS within ``tolerance``). After a gap in the stream the samples of the
         window may be too few for a line of their own but still confirm the one found before
         it."""
-        if not self._samples:
-            return False
-        t = np.array([ti for ti, _ in self._samples])
-        v = np.array([vi for _, vi in self._samples])
-        residual = math.sqrt(float(np.mean((v - (value + rate * (t - at))) ** 2)))
-        return residual <= self.tolerance
+        return bool(self._samples) and self._residual(rate, value, at) <= self.tolerance
 
     def line(self, now):
         """``(rate, value at now)`` of the samples' line, or None when they make none."""
@@ -295,10 +297,11 @@ class RateEstimator:
             return None
         (rate, offset), *_ = np.linalg.lstsq(np.stack([t - newest, np.ones_like(t)], axis=1),
                                              v, rcond=None)
-        residual = math.sqrt(float(np.mean((v - (rate * (t - newest) + offset)) ** 2)))
-        if residual > self.tolerance or not self.min_rate <= abs(rate) <= self.max_rate:
+        rate, offset = float(rate), float(offset)
+        if (self._residual(rate, offset, newest) > self.tolerance
+                or not self.min_rate <= abs(rate) <= self.max_rate):
             return None
-        return float(rate), float(offset + rate * (now - newest))
+        return rate, offset + rate * (now - newest)
 
 
 def velocity_step(linear, angular, target_linear, target_angular, limits, dt):
