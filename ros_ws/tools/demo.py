@@ -217,6 +217,8 @@ def _start_approach(client, recorder, term, timeout=30.0):
     seen_before = recorder.counts.get('/target/point', 0)
     while recorder.counts.get('/target/point', 0) <= seen_before:
         recorder.discover()
+        if client.error is not None:
+            return f'the demo stopped hearing the suite: {client.error!r}'
         if time.monotonic() > deadline:
             return 'the target was never seen'
         time.sleep(0.05)
@@ -318,6 +320,9 @@ def main(argv=None):
             while True:
                 if sup.failed or not sup.running:
                     problem = 'a node crashed'
+                    break
+                if client.error is not None:
+                    problem = f'the demo stopped hearing the suite: {client.error!r}'
                     break
                 now = client.sim_time
                 elapsed = now - t_start

@@ -46,6 +46,7 @@ class GraphClient:
         self.clock_count = 0
         self._clock_wall = None
         self._clients = {}
+        self.error = None               # what stopped the executor thread, if anything did
         self.node.create_subscription(Clock, '/clock', self._on_clock, QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self._thread = threading.Thread(target=self._spin, daemon=True, name='graph_client')
@@ -55,10 +56,17 @@ class GraphClient:
         while self.context.ok():
             try:
                 self.executor.spin_once(timeout_sec=0.05)
-            except Exception:  # the context went down under the executor
-                if not self.context.ok():
+            except Exception as exc:
+                if not self.context.ok():  # the context went down under the executor
                     return
+                self.error = exc
                 raise
+
+    def check(self):
+        """Raise ``RuntimeError`` if the executor thread has died (nothing is heard any more)."""
+        if self.error is not None:
+            raise RuntimeError(f'{self.node.get_name()}: the executor stopped on '
+                               f'{type(self.error).__name__}: {self.error}') from self.error
 
     def _on_clock(self, msg):
         self.sim_time = msg.clock.sec + 1e-9 * msg.clock.nanosec
@@ -102,6 +110,7 @@ class GraphClient:
         future = client.call_async(request if request is not None else srv_type.Request())
         deadline = time.monotonic() + timeout
         while not future.done():
+            self.check()
             if time.monotonic() > deadline:
                 raise TimeoutError(f'no response from {name} after {timeout:.0f} s')
             time.sleep(0.01)
@@ -163,10 +172,12 @@ class TopicRecorder:
                              else ReliabilityPolicy.BEST_EFFORT),
                 durability=(DurabilityPolicy.TRANSIENT_LOCAL if latched
                             else DurabilityPolicy.VOLATILE))
+            # The executor thread may deliver the first message before create_subscription
+            # returns: the topic's count and bag entry must exist first.
             self.bag.add_topic(name, type_name, [i.qos_profile for i in infos])
+            self.counts[name] = 0
             callback = functools.partial(self._on_message, name, type_name == IMAGE_TYPE)
             self._subs[name] = node.create_subscription(cls, name, callback, qos, raw=True)
-            self.counts[name] = 0
             added.append(name)
         return added
 
