@@ -351,8 +351,9 @@ def summarize(run, settle_band=None, acquire_band=10.0, hold=0.3):
         settle_band = 2.0 if run.scenario in ('static', 'step') else 5.0
     s = image_samples(run)
     t, err = s['t'], s['errors']
-    worst = np.where(s['visible'], np.nanmax(np.abs(err), axis=1) if len(err) else err,
-                     np.inf) if len(t) else np.zeros(0)
+    worst = np.full(len(t), np.inf)    # worst pixel error of each pair; inf out of view
+    if np.any(s['visible']):
+        worst[s['visible']] = np.nanmax(np.abs(err[s['visible']]), axis=1)
     out = {'scenario': run.scenario, 'policy': run.policy,
            'duration_s': float(run.t_end - run.t_start), 'image_samples': int(len(t)),
            'in_view_fraction': float(np.mean(s['visible'])) if len(t) else float('nan'),
