@@ -110,8 +110,12 @@ class Suite:
         joint states can trail the clock: waiting for the clock alone counted too few."""
         t_end = self.now() + seconds
         wait_for(lambda: self.now() >= t_end, timeout, f'{seconds} s of sim time')
-        wait_for(lambda: self.joints_heard_until() >= t_end, timeout,
-                 f'joint_states stamped {t_end:.3f} s or later')
+        self.wait_heard(t_end, timeout)
+
+    def wait_heard(self, t, timeout=30.0):
+        """Until the joint states heard reach sim time ``t``."""
+        wait_for(lambda: self.joints_heard_until() >= t, timeout,
+                 f'joint_states stamped {t:.3f} s or later')
 
     def joints_heard_until(self):
         """Stamp (sim s) of the newest plausible joint state heard; looks at the last few."""
@@ -322,6 +326,7 @@ def test_garbage_moves_nothing_and_kills_nobody(suite, publishers, topic):
     cases = TOPICS[topic][2]
     names = ', '.join(case for case, _ in cases)
     t0 = suite.now()
+    suite.wait_heard(t0)          # under load the joint states heard can trail the clock
     before = suite.head_positions(since=t0 - 0.3)
     assert len(before), 'no joint_states before the garbage'
     robot0 = suite.robot.last().pose
