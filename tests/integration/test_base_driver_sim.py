@@ -133,15 +133,28 @@ class Rig:
         return before, self.wait_still()
 
 
-def at_stamp(recorder, stamp, timeout=5.0):
+def at_stamp(recorder, stamp, timeout=5.0, tolerance=0.0):
     """The message of ``recorder`` with exactly this header stamp (odom and sim/robot_pose
-    are both stamped with the joint-state instants)."""
+    are both stamped with the joint-state instants).
+
+    With ``tolerance`` > 0 s, once the recorder has heard past ``stamp``, the nearest message
+    within ``tolerance`` will do: base_driver subscribes to joint_states with the sensor-data
+    profile and may skip the instant asked for on a loaded machine. Only for a base at rest
+    around ``stamp``, where every message near it tells the same pose."""
+    t = stamp_to_sec(stamp)
     found = []
 
     def look():
-        found[:] = [m for m in recorder.snapshot()[-500:] if m.header.stamp == stamp]
+        msgs = recorder.snapshot()[-500:]
+        found[:] = [m for m in msgs if m.header.stamp == stamp][:1]
+        if found or tolerance <= 0.0 or not msgs or stamp_to_sec(msgs[-1].header.stamp) < t:
+            return bool(found)
+        nearest = min(msgs, key=lambda m: abs(stamp_to_sec(m.header.stamp) - t))
+        if abs(stamp_to_sec(nearest.header.stamp) - t) <= tolerance:
+            found[:] = [nearest]
         return bool(found)
-    wait_for(look, timeout, f'a message stamped {stamp_to_sec(stamp):.4f} s')
+    what = f'a message stamped {t:.4f} s' + (f' (+- {tolerance:g} s)' if tolerance else '')
+    wait_for(look, timeout, what)
     return found[0]
 
 
@@ -330,13 +343,14 @@ def test_odometry_follows_the_ground_truth_over_5m_with_turns(rig):
     legs = [(0.0, 1.2), (90.0, 1.0), (120.0, 1.3), (-75.0, 0.8), (-150.0, 0.7)]
     assert sum(d for _, d in legs) == pytest.approx(5.0)
     start = rig.wait_still()
-    odom0 = at_stamp(rig.odom, start.header.stamp)
+    # wait_still: at rest for 0.3 s up to the stamp, and nothing moves it until the next goal.
+    odom0 = at_stamp(rig.odom, start.header.stamp, tolerance=0.1)
     path = 0.0
     checked = 0
     for yaw, distance in legs:
         _, end = rig.run_goal(math.radians(yaw), distance)
         path += distance
-        odom = at_stamp(rig.odom, end.header.stamp)
+        odom = at_stamp(rig.odom, end.header.stamp, tolerance=0.1)
         est = relative(odom0.pose.pose, odom.pose.pose)
         true = relative(start.pose, end.pose)
         error = math.hypot(est[0, 3] - true[0, 3], est[1, 3] - true[1, 3])

@@ -35,6 +35,12 @@ def test_executable_resolves_through_the_ament_index(package, executable, node_n
     assert (prefix / 'share' / package / 'config' / f'{node_name}.yaml').is_file()
 
 
+def started(output, node_name):
+    """True once ``output`` holds an INFO line of ``node_name``."""
+    return any(line.startswith('[INFO]') and f'[{node_name}]:' in line
+               for line in output.splitlines())
+
+
 @pytest.fixture(scope='module')
 def probe_domain():
     domain = new_domain_id()
@@ -51,6 +57,11 @@ def test_executable_starts_and_exits_cleanly_on_sigint(probe_domain, package, ex
     try:
         wait_for(lambda: node_name in probe.node.get_node_names() or not proc.alive(), 30.0,
                  f'node {node_name} in the graph')
+        # In the graph from its first line of __init__ on; started once it logs what it runs
+        # (each node's last step of __init__). A SIGINT before that can land in an import,
+        # where Python prints 'Exception ignored ... KeyboardInterrupt' by itself.
+        wait_for(lambda: started(proc.output(), node_name) or not proc.alive(), 30.0,
+                 f'the start-up line of {node_name}')
         assert proc.alive(), proc.output()
     finally:
         code = proc.stop()
