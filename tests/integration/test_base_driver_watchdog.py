@@ -1,19 +1,26 @@
 """base_driver without the simulator, on wall time: the test plays ideal wheels (joint_states
 echo the commanded set-points), so it can stop them, which the simulator never does.
 
-Checks the wheel formulas on the commands themselves, the joint_states watchdog, and the
-refusal of bad parameters at start-up.
+Checks the wheel formulas on the commands themselves, the joint_states watchdog, odometry
+over readings that came while the driver was held up, and the refusal of bad parameters at
+start-up.
 """
 
 import math
+import os
+import signal
 import threading
 
+from base_driver.diff_drive import DiffDrive
+from base_driver.odometry import Odometry as WheelOdometry
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from head_kinematics.description import ALL_JOINTS, load_description
 from head_kinematics.ros_utils import stamp_to_sec
 from nav_msgs.msg import Odometry
+import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
+from support.groundtruth import pose_to_matrix
 from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
 from trajectory_msgs.msg import JointTrajectory
 
@@ -24,12 +31,16 @@ JOINT_STATE_TIMEOUT = 0.5
 
 
 class Wheels:
-    """joint_states at 100 Hz whose wheel angles are the last commanded set-points."""
+    """joint_states at 100 Hz whose wheel angles are the last commanded set-points, or, while
+    ``script`` is set, ``script(stamp)`` (wheels pushed by something else). ``sent`` lists
+    every reading published, as (stamp s, left rad, right rad)."""
 
     def __init__(self, probe, start=(1.0, -2.0)):
         self.node = probe.node
         self.positions = list(start)
         self.feeding = True
+        self.script = None
+        self.sent = []
         self._lock = threading.Lock()
         self.pub = probe.publisher(JointState, 'joint_states')
         self.commands = probe.recorder(JointTrajectory, 'wheel_controller/joint_trajectory')
@@ -48,9 +59,12 @@ class Wheels:
         msg.header.stamp = self.node.get_clock().now().to_msg()
         msg.name = list(ALL_JOINTS)
         with self._lock:
+            if self.script is not None:
+                self.positions = list(self.script(stamp_to_sec(msg.header.stamp)))
             msg.position = [0.0] * 6 + self.positions
         msg.velocity = [0.0] * 8
         self.pub.publish(msg)
+        self.sent.append((stamp_to_sec(msg.header.stamp), *msg.position[6:]))
 
     def setpoints(self):
         return tuple(self.commands.last().points[0].positions)
@@ -155,6 +169,66 @@ def test_odometry_is_published_from_the_joint_states(rig):
     msg = rec.wait(3, timeout=10.0)
     assert msg.header.frame_id == 'odom' and msg.child_frame_id == 'base_link'
     assert stamp_to_sec(msg.header.stamp) > 0.0
+
+
+def test_a_driver_held_up_integrates_every_reading_that_came_meanwhile():
+    """A node kept from running (here: SIGSTOP, as a starved process) finds the joint_states
+    of that time queued: odometry integrates all of them, not only the newest few."""
+    domain = new_domain_id()
+    driver = NodeProcess('base_driver', 'base_driver', domain, params={'use_sim_time': False})
+    probe = Probe(domain, name='base_held_up_probe')
+    drive = DiffDrive.from_base(BASE)
+    try:
+        wheels = Wheels(probe, start=(0.0, 0.0))
+        odom = probe.recorder(Odometry, 'odom')
+        probe.wait_for_publishers(odom, timeout=30.0)
+        wait_idle(wheels)
+        wait_for(lambda: odom.last() is not None and stamp_to_sec(odom.last().header.stamp) >=
+                 wheels.sent[-1][0], 10.0, 'odom of the wheels at rest')
+        before = odom.last()
+        # Pushed along an S while the driver cannot run: 0.2 s at 0.4 m/s, turning at 2.5
+        # rad/s one way, then the other; 20 readings, far more than the sensor-data profile's
+        # history of 5.
+        duration, speed, rate = 0.2, 0.4, 2.5
+        assert max(map(abs, drive.wheel_rates(speed, rate))) < BASE.wheel_max_velocity
+
+        def s_curve(t):
+            t = min(max(t - t0, 0.0), duration)
+            turn = rate * t if t < duration / 2 else rate * (duration - t)
+            return drive.wheel_increments(speed * t, turn)
+        first = len(wheels.sent)
+        os.kill(driver.proc.pid, signal.SIGSTOP)
+        try:
+            t0 = probe.node.get_clock().now().nanoseconds * 1e-9 + 0.02
+            wheels.script = s_curve
+            wait_for(lambda: wheels.sent[-1][0] > t0 + duration + 0.03, 5.0, 'the push')
+        finally:
+            os.kill(driver.proc.pid, signal.SIGCONT)
+        end = wheels.sent[-1][0]
+        wait_for(lambda: stamp_to_sec(odom.last().header.stamp) >= end, 10.0,
+                 'odom of the readings after the push')
+        readings = wheels.sent[first - 1:]
+        readings = [r for r in readings if r[0] <= end]
+
+        def integrated(rs):
+            o = WheelOdometry(drive)
+            for stamp, left, right in rs:
+                o.update(stamp, left, right)
+            return o.pose
+        x, y, theta = integrated(readings)
+        moved = np.linalg.inv(pose_to_matrix(before.pose.pose)) @ pose_to_matrix(
+            odom.last().pose.pose)
+        print(f'{len(readings)} readings; odom moved ({moved[0, 3]:.5f}, {moved[1, 3]:.5f}) m, '
+              f'every reading integrated ({x:.5f}, {y:.5f}) m')
+        assert (moved[0, 3], moved[1, 3]) == pytest.approx((x, y), abs=1e-4)
+        assert math.atan2(moved[1, 0], moved[0, 0]) == pytest.approx(theta, abs=1e-4)
+        # What losing all but the newest five of them would have given: far off.
+        lost = integrated(readings[:1] + readings[-5:])
+        assert math.hypot(lost[0] - x, lost[1] - y) > 5e-3
+        assert driver.alive()
+    finally:
+        probe.close()
+        driver.stop()
 
 
 # More turn acceleration than the wheels' ramp allows (rim ramp / half the wheel separation).

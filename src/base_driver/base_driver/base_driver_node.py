@@ -5,10 +5,9 @@ import re
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from head_kinematics.description import ALL_JOINTS, load_description, WHEEL_JOINTS
-from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter,
+from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter, JOINT_STATES_SUB_QOS,
                                        ParameterValueError, parse_joint_state, run_node,
-                                       SENSOR_PUB_QOS, SENSOR_SUB_QOS, stamp_to_sec,
-                                       ThrottledWarnings)
+                                       SENSOR_PUB_QOS, stamp_to_sec, ThrottledWarnings)
 from nav_msgs.msg import Odometry as OdometryMsg
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -130,7 +129,7 @@ class BaseDriverNode(Node):
             JointTrajectory, 'wheel_controller/joint_trajectory', COMMAND_QOS)
         self.odom_pub = self.create_publisher(OdometryMsg, 'odom', SENSOR_PUB_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 SENSOR_SUB_QOS)
+                                 JOINT_STATES_SUB_QOS)
         self.create_subscription(PoseStamped, 'base_driver/goal', self._on_goal, COMMAND_QOS)
         if stamped:
             self.create_subscription(TwistStamped, 'cmd_vel', self._on_twist_stamped,

@@ -33,9 +33,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
 from head_kinematics.ros_utils import (check_parameter_value, COMMAND_QOS, declare_parameter,
-                                       ParameterValueError, parse_joint_state, run_node,
-                                       SENSOR_SUB_QOS, sec_to_stamp, stamp_to_sec,
-                                       ThrottledWarnings)
+                                       JOINT_STATES_SUB_QOS, ParameterValueError,
+                                       parse_joint_state, run_node, SENSOR_SUB_QOS, sec_to_stamp,
+                                       stamp_to_sec, ThrottledWarnings)
 from head_kinematics.transforms import quaternion_xyzw_from_matrix, rot_z
 
 from .controller import CONTROLLER_PARAMETERS, GazeController, MODES
@@ -100,7 +100,7 @@ class GazeControllerNode(Node):
         self._desired_pub = self.create_publisher(JointState, 'gaze/desired_pose', COMMAND_QOS)
         self._status_pub = self.create_publisher(DiagnosticArray, 'gaze/status', COMMAND_QOS)
         self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                 SENSOR_SUB_QOS)
+                                 JOINT_STATES_SUB_QOS)
         self.create_subscription(PointStamped, 'target/point', self._on_point, SENSOR_SUB_QOS)
         for side in ('left', 'right'):
             self.create_subscription(PointStamped, f'target/{side}_pixel',

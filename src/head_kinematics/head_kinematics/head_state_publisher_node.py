@@ -13,8 +13,8 @@ from sensor_msgs.msg import JointState
 
 from .description import ALL_JOINTS
 from .robot_model import HeadModel, head_joints_from_mapping
-from .ros_utils import (declare_parameter, parse_joint_state, point_stamped,
-                        pose_stamped_from_transform, run_node, SENSOR_PUB_QOS, SENSOR_SUB_QOS,
+from .ros_utils import (declare_parameter, JOINT_STATES_SUB_QOS, parse_joint_state,
+                        point_stamped, pose_stamped_from_transform, run_node, SENSOR_PUB_QOS,
                         stamp_problem, stamp_to_sec)
 
 THROTTLE_S = 2.0
@@ -52,7 +52,7 @@ class HeadStatePublisher(Node):
         self.pub_fixation = self.create_publisher(PointStamped, 'gaze/fixation_point',
                                                   SENSOR_PUB_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_state,
-                                 SENSOR_SUB_QOS)
+                                 JOINT_STATES_SUB_QOS)
         self.get_logger().info(f'publishing camera poses and fixation point in {self.frame_id}')
 
     def _drop(self, why):

@@ -14,7 +14,7 @@ import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.executors import ExternalShutdownException
-from rclpy.qos import qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
 from .stamps import stamp_problem  # noqa: F401  (re-exported: the nodes' stamp check)
@@ -25,6 +25,7 @@ __all__ = [
     'COMMAND_QOS',
     'SENSOR_PUB_QOS',
     'SENSOR_SUB_QOS',
+    'JOINT_STATES_SUB_QOS',
     'stamp_to_sec',
     'sec_to_stamp',
     'image_from_array',
@@ -45,6 +46,16 @@ COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 SENSOR_PUB_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: Sensor subscribers use the sensor-data profile (REP-2003).
 SENSOR_SUB_QOS = qos_profile_sensor_data
+#: ``joint_states`` subscribers: the sensor-data profile (best effort, volatile: it matches
+#: the same publishers) keeping the last 100 readings instead of 5. Every reading counts (the
+#: odometry integrates each one; the joint buffers that images are matched against interpolate
+#: between them), and a node kept busy for more than five readings (42 ms at 120 Hz) would
+#: otherwise lose those that came meanwhile. 100 readings cover the 0.5 s after which the
+#: readings are stale anyway at 120 Hz.
+JOINT_STATES_SUB_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100,
+    reliability=qos_profile_sensor_data.reliability,
+    durability=qos_profile_sensor_data.durability)
 
 
 class ParameterValueError(ValueError):

@@ -29,9 +29,9 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
 from head_kinematics.ros_utils import (array_from_image, COMMAND_QOS, declare_parameter,
-                                       image_from_array, parse_joint_state, ParameterValueError,
-                                       run_node, SENSOR_PUB_QOS, SENSOR_SUB_QOS, sec_to_stamp,
-                                       stamp_problem, stamp_to_sec)
+                                       image_from_array, JOINT_STATES_SUB_QOS, parse_joint_state,
+                                       ParameterValueError, run_node, SENSOR_PUB_QOS,
+                                       SENSOR_SUB_QOS, sec_to_stamp, stamp_problem, stamp_to_sec)
 
 from .detectors import DETECTORS, make_detector
 from .pipeline import (annotate, LEFT_ONLY, NOT_SEEN, OUTPUT_FRAMES, RIGHT_ONLY, SIDES,
@@ -77,7 +77,7 @@ class StereoPerceptionNode(Node):
                             if p['publish_debug_images'] else {})
         self._subs = [
             self.create_subscription(JointState, 'joint_states', self._on_joint_state,
-                                     SENSOR_SUB_QOS)]
+                                     JOINT_STATES_SUB_QOS)]
         camera_qos = COMMAND_QOS if p['reliable_images'] else SENSOR_SUB_QOS
         for side in SIDES:
             self._subs.append(self.create_subscription(
