@@ -13,7 +13,7 @@ import time
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Image
 
@@ -37,6 +37,8 @@ __all__ = [
     'pose_stamped_from_transform',
     'point_stamped',
     'ThrottledWarnings',
+    'EXECUTOR_ENV_VAR',
+    'make_executor',
     'run_node',
 ]
 
@@ -324,16 +326,44 @@ class ThrottledWarnings:
             self._logger.warning(text)
 
 
+#: Environment variable naming the executor of :func:`run_node`: ``events`` (the default) or
+#: ``single``.
+EXECUTOR_ENV_VAR = 'ACTIVE_VISION_EXECUTOR'
+
+
+def make_executor(kind=None):
+    """The executor the suite's nodes spin in (after ``rclpy.init``).
+
+    ``events``: rclpy's EventsExecutor (``rclpy.experimental``), which dispatches from C++
+    instead of rebuilding a wait set in Python every cycle; it halves base_driver's CPU at
+    120 Hz joint states. ``single``: the SingleThreadedExecutor that ``rclpy.spin`` uses, also
+    taken when this rclpy has no EventsExecutor. ``kind`` defaults to
+    ``$ACTIVE_VISION_EXECUTOR``, else ``events``; ``ValueError`` for anything else.
+    """
+    kind = kind or os.environ.get(EXECUTOR_ENV_VAR) or 'events'
+    if kind not in ('events', 'single'):
+        raise ValueError(f'{EXECUTOR_ENV_VAR}={kind!r}: expected events or single')
+    if kind == 'events':
+        try:
+            from rclpy.experimental import EventsExecutor
+        except ImportError:
+            pass
+        else:
+            return EventsExecutor()
+    return SingleThreadedExecutor()
+
+
 def run_node(node_factory, args=None):
     """Entry point body shared by every executable: init, spin, clean shutdown.
 
-    Exits with status 2 (and a fatal log naming the parameter) if the node refuses its
-    parameters, 0 on Ctrl-C or an external shutdown.
+    Spins in :func:`make_executor`'s executor. Exits with status 2 (and a fatal log naming the
+    parameter) if the node refuses its parameters, 0 on Ctrl-C or an external shutdown.
     """
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     code = 0
     try:
+        executor = make_executor()
         if isinstance(node_factory, type):
             # Hold the instance before __init__ runs: a Ctrl-C while it builds the node (its
             # name is in the graph from the start) must still destroy what was built. Left to
@@ -342,7 +372,11 @@ def run_node(node_factory, args=None):
             node.__init__()
         else:
             node = node_factory()
-        rclpy.spin(node)
+        executor.add_node(node)
+        while rclpy.ok():
+            # Back in Python at least every 0.1 s: the EventsExecutor's spin() waits in C++,
+            # where a Ctrl-C would never reach the interpreter.
+            executor.spin_once(timeout_sec=0.1)
     except ParameterValueError as exc:
         # The executable's name is what the user typed after `ros2 run <package>`.
         name = os.path.basename(sys.argv[0]) or getattr(node_factory, '__name__', 'node')
@@ -360,6 +394,8 @@ def run_node(node_factory, args=None):
     finally:
         if node is not None:
             try:
+                if executor is not None:
+                    executor.remove_node(node)
                 node.destroy_node()
             except Exception:   # a node whose __init__ was cut short may lack handles
                 if code == 0 and rclpy.ok():
