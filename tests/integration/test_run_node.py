@@ -1,17 +1,21 @@
-"""run_node, the entry point body of every executable: what a failure during shutdown means.
+"""run_node, the entry point body of every executable: what Ctrl-C and a failure during
+shutdown mean.
 
-A callback that fails once the context is shut down (Ctrl-C arrives while the executor takes a
-message or a callback publishes) is the shutdown, exit 0 without a traceback; the same failure
-while the context is up is an error, raised with its traceback.
+A callback that fails once the context is shut down (by another thread, while the executor
+takes a message or a callback publishes) is the shutdown, exit 0 without a traceback; the same
+failure while the context is up is an error, raised with its traceback. Ctrl-C lets the
+callback running then finish before the node stops; a second Ctrl-C stops it at once.
 """
 
 import os
+import signal
 import subprocess
 import sys
 import textwrap
+import time
 
 import pytest
-from support.rosgraph import new_domain_id
+from support.rosgraph import new_domain_id, wait_for
 
 pytestmark = pytest.mark.integration
 
@@ -54,3 +58,68 @@ def test_a_failure_while_running_is_raised():
     done = run('running')
     assert done.returncode != 0
     assert 'RuntimeError: Unable to convert call argument' in done.stderr, done.stderr
+
+
+BUSY_SCRIPT = textwrap.dedent("""
+    import sys
+    import time
+    from rclpy.node import Node
+    from head_kinematics.ros_utils import run_node
+
+    FOREVER = sys.argv[1] == 'forever'
+
+    class Busy(Node):
+        def __init__(self):
+            super().__init__('run_node_busy_probe')
+            self.create_timer(0.05, self._work)
+
+        def _work(self):
+            print('callback started', flush=True)
+            end = time.monotonic() + 1.0
+            while FOREVER or time.monotonic() < end:
+                sum(range(1000))            # Python work: a signal is handled in here
+            print('callback finished', flush=True)
+
+    run_node(Busy)
+""")
+
+
+def start_busy(mode, tmp_path):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(new_domain_id()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+    log = tmp_path / 'busy.log'
+    with open(log, 'w') as out:
+        proc = subprocess.Popen([sys.executable, '-c', BUSY_SCRIPT, mode], env=env, stdout=out,
+                                stderr=subprocess.STDOUT)
+    wait_for(lambda: 'callback started' in log.read_text() or proc.poll() is not None, 30.0,
+             'the callback to start')
+    return proc, log
+
+
+def test_ctrl_c_lets_the_running_callback_finish(tmp_path):
+    proc, log = start_busy('once', tmp_path)
+    try:
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(10.0)
+    finally:
+        proc.kill()
+    out = log.read_text()
+    assert code == 0, out
+    assert out.count('callback finished') == out.count('callback started') >= 1, out
+    for word in ('Traceback', 'Exception', 'FATAL', 'KeyboardInterrupt'):
+        assert word not in out, out
+
+
+def test_a_second_ctrl_c_stops_a_callback_that_does_not_end(tmp_path):
+    proc, log = start_busy('forever', tmp_path)
+    try:
+        proc.send_signal(signal.SIGINT)
+        time.sleep(0.3)                     # the first one only asks the loop to stop
+        assert proc.poll() is None, log.read_text()
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(10.0)
+    finally:
+        proc.kill()
+    out = log.read_text()
+    assert code == 0, out
+    assert 'callback finished' not in out, out

@@ -7,6 +7,7 @@ not, so they stay usable from plain Python.
 import array
 import math
 import os
+import signal
 import sys
 import time
 
@@ -15,6 +16,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 import rclpy
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 
 from .stamps import stamp_problem  # noqa: F401  (re-exported: the nodes' stamp check)
@@ -353,29 +355,47 @@ def make_executor(kind=None):
     return SingleThreadedExecutor()
 
 
+class _StopRequest:
+    """SIGINT / SIGTERM handler of :func:`run_node`. The first signal asks the spin loop to
+    stop (it looks at least every 0.1 s), so the callback running then finishes instead of
+    being cut off by a KeyboardInterrupt halfway (which the EventsExecutor would also log as
+    FATAL); a second one interrupts at once."""
+
+    def __init__(self):
+        self.requested = False
+
+    def __call__(self, signum, frame):
+        if self.requested:
+            raise KeyboardInterrupt
+        self.requested = True
+
+
 def run_node(node_factory, args=None):
     """Entry point body shared by every executable: init, spin, clean shutdown.
 
-    Spins in :func:`make_executor`'s executor. Exits with status 2 (and a fatal log naming the
-    parameter) if the node refuses its parameters, 0 on Ctrl-C or an external shutdown.
+    Spins in :func:`make_executor`'s executor until SIGINT or SIGTERM (see
+    :class:`_StopRequest`) or an external shutdown. Exits with status 2 (and a fatal log
+    naming the parameter) if the node refuses its parameters, 0 on Ctrl-C or an external
+    shutdown.
     """
-    rclpy.init(args=args)
+    stop = _StopRequest()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = executor = None
     code = 0
     try:
         executor = make_executor()
         if isinstance(node_factory, type):
-            # Hold the instance before __init__ runs: a Ctrl-C while it builds the node (its
-            # name is in the graph from the start) must still destroy what was built. Left to
-            # the interpreter's exit, DDS participants and running threads abort the process.
+            # Hold the instance before __init__ runs: an exception while it builds the node
+            # (its name is in the graph from the start) must still destroy what was built.
+            # Left to the interpreter's exit, DDS participants and running threads abort the
+            # process.
             node = node_factory.__new__(node_factory)
             node.__init__()
         else:
             node = node_factory()
         executor.add_node(node)
-        while rclpy.ok():
-            # Back in Python at least every 0.1 s: the EventsExecutor's spin() waits in C++,
-            # where a Ctrl-C would never reach the interpreter.
+        while rclpy.ok() and not stop.requested:
             executor.spin_once(timeout_sec=0.1)
     except ParameterValueError as exc:
         # The executable's name is what the user typed after `ros2 run <package>`.
@@ -385,10 +405,11 @@ def run_node(node_factory, args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except Exception:
-        # Ctrl-C shuts the context down under the executor's feet: a callback still
-        # publishing fails with "context is invalid" (RCLError), a take in progress with a
-        # RuntimeError from the bindings. Once the context is down that is the shutdown, not
-        # an error; while it is up, everything is raised.
+        # A shutdown from elsewhere (rclpy.shutdown in another thread) takes the context down
+        # under the executor's feet: a callback still publishing fails with "context is
+        # invalid" (RCLError), a take in progress with a RuntimeError from the bindings. Once
+        # the context is down that is the shutdown, not an error; while it is up, everything
+        # is raised.
         if rclpy.ok():
             raise
     finally:
@@ -401,6 +422,8 @@ def run_node(node_factory, args=None):
                 if code == 0 and rclpy.ok():
                     raise
         rclpy.try_shutdown()
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     if code:
         sys.exit(code)
 
