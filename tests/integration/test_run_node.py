@@ -21,30 +21,40 @@ pytestmark = pytest.mark.integration
 
 SCRIPT = textwrap.dedent("""
     import sys
+    import time
     import rclpy
     from rclpy.node import Node
     from head_kinematics.ros_utils import run_node
 
-    SHUT_DOWN_FIRST = sys.argv[1] == 'shutdown'
+    MODE = sys.argv[1]   # shutdown, running: the callback fails; once, forever: it is busy
 
-    class Failing(Node):
+    class Probe(Node):
         def __init__(self):
             super().__init__('run_node_probe')
-            self.create_timer(0.05, self._fail)
+            self.create_timer(0.05, self._work)
 
-        def _fail(self):
-            if SHUT_DOWN_FIRST:
-                rclpy.shutdown()
-            raise RuntimeError('Unable to convert call argument')
+        def _work(self):
+            if MODE in ('shutdown', 'running'):
+                if MODE == 'shutdown':
+                    rclpy.shutdown()
+                raise RuntimeError('Unable to convert call argument')
+            print('callback started', flush=True)
+            end = time.monotonic() + 1.0
+            while MODE == 'forever' or time.monotonic() < end:
+                sum(range(1000))            # Python work: a signal is handled in here
+            print('callback finished', flush=True)
 
-    run_node(Failing)
+    run_node(Probe)
 """)
 
 
+def _env():
+    return dict(os.environ, ROS_DOMAIN_ID=str(new_domain_id()),
+                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+
+
 def run(mode):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(new_domain_id()),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    return subprocess.run([sys.executable, '-c', SCRIPT, mode], env=env, capture_output=True,
+    return subprocess.run([sys.executable, '-c', SCRIPT, mode], env=_env(), capture_output=True,
                           text=True, timeout=60)
 
 
@@ -60,50 +70,29 @@ def test_a_failure_while_running_is_raised():
     assert 'RuntimeError: Unable to convert call argument' in done.stderr, done.stderr
 
 
-BUSY_SCRIPT = textwrap.dedent("""
-    import sys
-    import time
-    from rclpy.node import Node
-    from head_kinematics.ros_utils import run_node
-
-    FOREVER = sys.argv[1] == 'forever'
-
-    class Busy(Node):
-        def __init__(self):
-            super().__init__('run_node_busy_probe')
-            self.create_timer(0.05, self._work)
-
-        def _work(self):
-            print('callback started', flush=True)
-            end = time.monotonic() + 1.0
-            while FOREVER or time.monotonic() < end:
-                sum(range(1000))            # Python work: a signal is handled in here
-            print('callback finished', flush=True)
-
-    run_node(Busy)
-""")
-
-
-def start_busy(mode, tmp_path):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(new_domain_id()),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST', PYTHONUNBUFFERED='1')
+def ctrl_c(mode, tmp_path, times):
+    """Start the probe in ``mode``; once its callback runs, Ctrl-C ``times`` times (0.3 s
+    apart, the process still running before each further one). Returns (exit code, output)."""
     log = tmp_path / 'busy.log'
     with open(log, 'w') as out:
-        proc = subprocess.Popen([sys.executable, '-c', BUSY_SCRIPT, mode], env=env, stdout=out,
+        proc = subprocess.Popen([sys.executable, '-c', SCRIPT, mode], env=_env(), stdout=out,
                                 stderr=subprocess.STDOUT)
-    wait_for(lambda: 'callback started' in log.read_text() or proc.poll() is not None, 30.0,
-             'the callback to start')
-    return proc, log
-
-
-def test_ctrl_c_lets_the_running_callback_finish(tmp_path):
-    proc, log = start_busy('once', tmp_path)
     try:
-        proc.send_signal(signal.SIGINT)
+        wait_for(lambda: 'callback started' in log.read_text() or proc.poll() is not None,
+                 30.0, 'the callback to start')
+        for i in range(times):
+            if i:
+                time.sleep(0.3)             # the first one only asks the loop to stop
+                assert proc.poll() is None, log.read_text()
+            proc.send_signal(signal.SIGINT)
         code = proc.wait(10.0)
     finally:
         proc.kill()
-    out = log.read_text()
+    return code, log.read_text()
+
+
+def test_ctrl_c_lets_the_running_callback_finish(tmp_path):
+    code, out = ctrl_c('once', tmp_path, times=1)
     assert code == 0, out
     assert out.count('callback finished') == out.count('callback started') >= 1, out
     for word in ('Traceback', 'Exception', 'FATAL', 'KeyboardInterrupt'):
@@ -111,15 +100,6 @@ def test_ctrl_c_lets_the_running_callback_finish(tmp_path):
 
 
 def test_a_second_ctrl_c_stops_a_callback_that_does_not_end(tmp_path):
-    proc, log = start_busy('forever', tmp_path)
-    try:
-        proc.send_signal(signal.SIGINT)
-        time.sleep(0.3)                     # the first one only asks the loop to stop
-        assert proc.poll() is None, log.read_text()
-        proc.send_signal(signal.SIGINT)
-        code = proc.wait(10.0)
-    finally:
-        proc.kill()
-    out = log.read_text()
+    code, out = ctrl_c('forever', tmp_path, times=2)
     assert code == 0, out
     assert 'callback finished' not in out, out
