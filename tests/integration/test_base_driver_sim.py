@@ -138,9 +138,9 @@ def at_stamp(recorder, stamp, timeout=5.0, tolerance=0.0):
     are both stamped with the joint-state instants).
 
     With ``tolerance`` > 0 s, once the recorder has heard past ``stamp``, the nearest message
-    within ``tolerance`` will do: base_driver subscribes to joint_states with the sensor-data
-    profile and may skip the instant asked for on a loaded machine. Only for a base at rest
-    around ``stamp``, where every message near it tells the same pose."""
+    within ``tolerance`` will do: joint_states reach base_driver best effort, so on a loaded
+    machine the reading of that instant may never arrive. Only for a base at rest around
+    ``stamp``, where every message near it tells the same pose."""
     t = stamp_to_sec(stamp)
     found = []
 
