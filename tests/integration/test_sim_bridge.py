@@ -14,13 +14,14 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from head_kinematics.description import ALL_JOINTS, load_description
-from head_kinematics.ros_utils import array_from_image, stamp_to_sec
+from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS, load_description, WHEEL_JOINTS
+from head_kinematics.ros_utils import array_from_image, sec_to_stamp, stamp_to_sec
 from support import groundtruth
 from support.rosgraph import new_domain_id, NodeProcess, Probe, wait_for
+from rclpy.duration import Duration
 from sim_bridge.stepper import move_duration
 
 pytestmark = pytest.mark.integration
@@ -108,11 +109,28 @@ class Bridge:
         return self.joint_log()[1][-1]
 
 
-def trajectory(names, positions):
+def trajectory(names, positions, tfs=0.0, velocities=(), stamp=None):
+    """A one-point trajectory (``tfs`` s from its start; ``stamp`` s, None: zero, start now)."""
     msg = JointTrajectory()
     msg.joint_names = list(names)
-    msg.points = [JointTrajectoryPoint(positions=[float(p) for p in positions])]
+    msg.points = [JointTrajectoryPoint(positions=[float(p) for p in positions],
+                                       velocities=[float(v) for v in velocities])]
+    msg.points[0].time_from_start = Duration(seconds=tfs).to_msg()
+    if stamp is not None:
+        msg.header.stamp = sec_to_stamp(stamp)
     return msg
+
+
+def head_trajectory(tfs=0.0, **joints):
+    """A trajectory for all six head joints: the named ones there, the others home."""
+    return trajectory(HEAD_JOINTS, [joints.get(n, 0.0) for n in HEAD_JOINTS], tfs=tfs)
+
+
+def rejections(bridge, controller):
+    """``{kind: count}`` of the controller's rejections in the newest sim/stats."""
+    values = {kv.key: kv.value for kv in bridge.stats.last().status[0].values}
+    prefix = f'{controller}.rejected.'
+    return {k[len(prefix):]: int(v) for k, v in values.items() if k.startswith(prefix)}
 
 
 def yaw_of(msg):
@@ -201,7 +219,8 @@ def test_eye_saccade_time_steps_and_speed(bridge):
     bridge.reset()
     target = math.radians(20.0)
     final = round(target / STEP) * STEP
-    bridge.head.publish(trajectory(['left_eye_pan'], [target]))
+    # time_from_start 0: the point is due at once, the stepper's own profile sets the pace.
+    bridge.head.publish(head_trajectory(left_eye_pan=target))
     wait_for(lambda: abs(bridge.last_positions()[2] - final) < 1e-9, 10.0, 'the saccade')
     bridge.wait_sim(0.1)
     stamps, pos, _ = bridge.joint_log()
@@ -231,8 +250,8 @@ def test_eye_saccade_time_steps_and_speed(bridge):
 
 def test_neck_never_exceeds_its_speed(bridge):
     bridge.reset()
-    bridge.head.publish(trajectory(['neck_pan', 'neck_tilt'],
-                                   [math.radians(30.0), math.radians(-20.0)]))
+    bridge.head.publish(head_trajectory(neck_pan=math.radians(30.0),
+                                        neck_tilt=math.radians(-20.0)))
     final = (416 * STEP, round(math.radians(-20.0) / STEP) * STEP)  # 30 deg: last whole step
     wait_for(lambda: np.allclose(bridge.last_positions()[:2], final, atol=1e-9), 10.0,
              'the neck move')
@@ -241,10 +260,29 @@ def test_neck_never_exceeds_its_speed(bridge):
     vmax = math.radians(43.2)
     for i in (0, 1):
         assert np.all(np.abs(np.diff(pos[:, i])) <= vmax * dt + STEP + 1e-9)
-        assert np.all(np.abs(vel[:, i]) <= vmax + 1e-9)
+    # Steppers report position only (joint_state_broadcaster: NaN velocity).
+    assert np.all(np.isnan(vel[:, :6])) and np.all(np.isfinite(vel[:, 6:]))
     # It did move at full speed for a while: the bound is not trivially met.
-    assert np.max(np.abs(vel[:, 0])) == pytest.approx(vmax)
+    k = int(round(0.1 / JOINT_PERIOD))
+    speed = np.abs(pos[k:, 0] - pos[:-k, 0]) / (stamps[k:] - stamps[:-k])
+    assert np.max(speed) == pytest.approx(vmax, abs=2 * STEP / 0.1)
     assert pos[-1, 0] <= DESC.joint('neck_pan').upper
+
+
+def test_a_timed_trajectory_is_interpolated_from_the_measured_state(bridge):
+    bridge.reset()
+    target = math.radians(20.0)
+    bridge.head.publish(head_trajectory(tfs=1.0, left_eye_pan=target))
+    wait_for(lambda: abs(bridge.last_positions()[2] - round(target / STEP) * STEP) < 1e-9,
+             10.0, 'the move')
+    stamps, pos, _ = bridge.joint_log()
+    moving = np.flatnonzero(np.abs(pos[:, 2]) > STEP / 2)
+    start = stamps[moving[0]]
+    # A linear ramp over 1 s (the controller's interpolation), not the stepper's 0.2 s: at
+    # 0.25, 0.5 and 0.75 s it is a quarter, half and three quarters of the way.
+    for frac in (0.25, 0.5, 0.75):
+        i = np.searchsorted(stamps, start + frac)
+        assert pos[i, 2] == pytest.approx(frac * target, abs=math.radians(1.0))
 
 
 def wait_wheels_still(bridge, targets):
@@ -275,37 +313,60 @@ def test_wheels_turn_in_place_and_drive_straight(bridge):
     assert pose.header.frame_id == 'world'
 
 
-def test_bad_input_is_dropped_and_the_node_keeps_publishing(bridge):
+def two_points(names, times, positions):
+    msg = trajectory(names, positions[0], tfs=times[0])
+    msg.points.append(JointTrajectoryPoint(positions=[float(p) for p in positions[1]]))
+    msg.points[1].time_from_start = Duration(seconds=times[1]).to_msg()
+    return msg
+
+
+def test_invalid_trajectories_are_rejected_with_their_reason_and_move_nothing(bridge):
     bridge.reset()
     before = bridge.last_positions()
     robot0 = xy_of(bridge.robot.last())
     target0 = bridge.target.last().pose.position
+    now = bridge.sim_time()
+    home = [0.0] * 6
     bad_head = [
-        trajectory(['left_eye_pan'], [math.nan]),                       # NaN
-        trajectory(['left_eye_pan', 'neck_pan'], [0.3]),                # wrong length
-        trajectory(['left_eye_pan'], [0.3, 0.1]),                       # wrong length
-        trajectory(['left_eye_yaw'], [0.3]),                            # unknown name
-        trajectory(['neck_pan', 'neck_pan'], [0.3, 0.2]),               # duplicated name
-        trajectory(['neck_tilt'], [math.inf]),                          # infinite
-        JointTrajectory(joint_names=['neck_pan']),                      # no point
+        # (kind counted in sim/stats, what the log says, the message)
+        ('ends_in_the_past', 'ends in the past',
+         trajectory(HEAD_JOINTS, [0.1] * 6, tfs=0.1, stamp=now - 1.0)),
+        ('nonzero_end_velocity', 'is not zero',
+         trajectory(HEAD_JOINTS, [0.1] * 6, tfs=0.5, velocities=[0.1] * 6)),
+        ('joint_mismatch', "don't match the controller joints",
+         trajectory(['left_eye_pan'], [0.3])),
+        ('unknown_joint', "doesn't match the controller's joints",
+         trajectory(['left_eye_yaw'] + list(HEAD_JOINTS[1:]), [0.3] * 6)),
+        ('time_not_increasing', 'not strictly increasing',
+         two_points(HEAD_JOINTS, (0.5, 0.5), ([0.1] * 6, [0.2] * 6))),
+        ('size_mismatch', 'Mismatch between joint_names size',
+         trajectory(HEAD_JOINTS, [0.3] * 5)),
+        ('non_finite', 'Non-finite', trajectory(HEAD_JOINTS, [math.nan] + home[1:])),
+        ('empty_trajectory', 'Empty trajectory', JointTrajectory(joint_names=HEAD_JOINTS)),
     ]
-    for msg in bad_head:
+    for _, _, msg in bad_head:
         bridge.head.publish(msg)
-    for msg in (trajectory(['left_wheel', 'right_wheel'], [math.nan, 0.0]),
-                trajectory(['left_wheel'], [1.0, 2.0]),
-                trajectory(['front_wheel'], [1.0]),
-                trajectory(['left_wheel', 'right_wheel'], [1.0e4, 1.0e4])):  # far out
+    bad_wheels = [
+        ('nonzero_end_velocity', 'is not zero',
+         trajectory(WHEEL_JOINTS, before[6:] + 1.0, tfs=0.5, velocities=[1.0, 1.0])),
+        ('non_finite', 'Non-finite', trajectory(WHEEL_JOINTS, [math.nan, 0.0])),
+        ('joint_mismatch', "don't match the controller joints",
+         trajectory(['left_wheel'], [1.0])),
+        ('unknown_joint', "doesn't match the controller's joints",
+         trajectory(['front_wheel', 'right_wheel'], [1.0, 1.0])),
+        (None, 'from the wheel angle', trajectory(WHEEL_JOINTS, [1.0e4, 1.0e4])),
+    ]
+    for _, _, msg in bad_wheels:
         bridge.wheels.publish(msg)
     bad_target = PoseStamped()
     bad_target.header.frame_id = 'world'
     bad_target.pose.position.x = math.nan
     bridge.set_target.publish(bad_target)
     # A valid command after the bad ones on the same topic: once it acts, they were handled.
-    bridge.head.publish(trajectory(['right_eye_tilt'], [0.05]))
+    bridge.head.publish(head_trajectory(right_eye_tilt=0.05))
     wait_for(lambda: bridge.last_positions()[5] > 0.0, 10.0, 'the valid command')
-    wait_for(lambda: bridge.node.output().count('dropped') >= 9, 10.0, 'warnings')
     count = len(bridge.joints)
-    bridge.wait_sim(0.5)
+    bridge.wait_sim(1.5)      # a stats period
     assert len(bridge.joints) >= count + 50  # still publishing
     assert bridge.node.alive()
     after = bridge.last_positions()
@@ -314,21 +375,43 @@ def test_bad_input_is_dropped_and_the_node_keeps_publishing(bridge):
     assert np.linalg.norm(xy_of(bridge.robot.last()) - robot0) < 1e-3
     assert bridge.target.last().pose.position == target0
     log = bridge.node.output()
-    for reason in ('non-finite', 'positions for', 'unknown joint names', 'duplicated',
-                   'no trajectory points', 'from the wheel angle', 'set_target_pose dropped'):
-        assert reason in log, reason
+    for controller, cases in (('head_controller', bad_head), ('wheel_controller', bad_wheels)):
+        counted = rejections(bridge, controller)
+        for kind, text, _ in cases:
+            assert text in log, text
+            if kind is not None:
+                assert counted.get(kind, 0) >= 1, (controller, kind, counted)
+    assert 'set_target_pose dropped' in log
 
 
 def test_out_of_range_head_command_is_clamped_and_reported(bridge):
     bridge.reset()
-    bridge.head.publish(trajectory(['left_eye_tilt', 'right_eye_pan'], [2.0, -0.2]))
+    bridge.head.publish(head_trajectory(left_eye_tilt=2.0, right_eye_pan=-0.2))
     limit = DESC.joint('left_eye_tilt').upper
     wait_for(lambda: abs(bridge.last_positions()[3] - limit) < 1e-9, 10.0, 'the clamped move')
     bridge.wait_sim(0.2)
     _, pos, _ = bridge.joint_log()
     assert pos[:, 3].max() <= limit + 1e-12
     assert bridge.last_positions()[4] == pytest.approx(round(-0.2 / STEP) * STEP)
-    wait_for(lambda: 'clamped to the joint range' in bridge.node.output(), 5.0, 'the warning')
+    wait_for(lambda: 'beyond the joint range, clamped' in bridge.node.output(), 5.0,
+             'the warning')
+
+
+def test_held_wheels_do_not_move_and_do_not_leap_when_let_go(bridge):
+    bridge.reset()
+    hold = bridge.probe.client(SetBool, 'sim_bridge/hold_wheels')
+    assert bridge.probe.call(hold, SetBool.Request(data=True)).success
+    start = bridge.last_positions()[6:]
+    bridge.wheels.publish(trajectory(WHEEL_JOINTS, start + 5.0, tfs=1.0))
+    bridge.wait_sim(1.5)
+    assert np.all(np.abs(bridge.last_positions()[6:] - start) < 0.05)
+    bridge.joints.clear()
+    assert bridge.probe.call(hold, SetBool.Request(data=False)).success
+    wait_wheels_still(bridge, start + 5.0)
+    stamps, pos, vel = bridge.joint_log()
+    # Let go, the wheels ramp up within the servo's acceleration (no jump to the plan).
+    accel = np.abs(np.diff(vel[:, 6:], axis=0)) / np.diff(stamps)[:, None]
+    assert np.max(accel) <= DESC.base.wheel_max_acceleration * 1.2
 
 
 def test_scenario_switch_set_target_pose_and_reset(bridge):

@@ -1,11 +1,9 @@
-"""The wheel servo on its own: streamed set-points followed without lag, a stream that stops
-held without running on, position targets reached on the servo's profile.
+"""The wheel servo on its own: a moving reference followed without lag, a still one reached on
+the servo's profile, a held wheel that does not leap when let go.
 
 The "wheel" here turns exactly as commanded (an ideal motor), so what is checked is the
 servo's law, not the physics.
 """
-
-import math
 
 import numpy as np
 import pytest
@@ -14,7 +12,6 @@ from sim_bridge.servo import WheelServo
 DT = 1.0 / 240.0
 V_MAX = 13.3
 A_MAX = 50.0
-PERIOD = 0.02      # a driver streaming at 50 Hz, one period ahead
 
 
 def braking_profile(t, cruise=6.67, t_brake=0.5, decel=45.0):
@@ -30,124 +27,83 @@ def braking_profile(t, cruise=6.67, t_brake=0.5, decel=45.0):
     return p_brake + cruise * tau - 0.5 * decel * tau * tau, cruise - decel * tau
 
 
-def run(servo, duration, setpoint=None, periods=(PERIOD,), delay=0.0, position=0.0):
-    """Step an ideal wheel under ``servo``; ``setpoint(t)`` -> (p, v) is streamed one period
-    ahead, at the given (cycling) intervals, arriving ``delay`` s late. Returns (t, pos, vel)."""
-    t, next_send, k = 0.0, 0.0, 0
-    log = []
-    pending = []
+def run(servo, duration, reference=None, position=0.0):
+    """Step an ideal wheel under ``servo``, handing it ``reference(t)`` -> (p, v) at every
+    step as the wheel controller does. Returns rows (t, position, velocity)."""
+    t, log = 0.0, []
     while t < duration - 1e-12:
-        if setpoint is not None and t >= next_send - 1e-12:
-            due = next_send + PERIOD
-            pending.append((next_send + delay, setpoint(due), due))
-            next_send += periods[k % len(periods)]
-            k += 1
-        while pending and pending[0][0] <= t + 1e-12:
-            _, (p, v), due = pending.pop(0)
-            servo.set_points([p, p], [v, v], due, now=t)
-        vel = servo.command([position, position], t)[0]
+        if reference is not None:
+            p, v = reference(t)
+            servo.set_reference([p, p], [v, v])
+        vel = servo.command([position, position])[0]
         position += vel * DT
         t = round(t + DT, 12)
         log.append((t, position, vel))
     return np.array(log)
 
 
-def test_a_braking_stream_is_followed_without_lag_and_without_running_past_the_stop():
-    # Uneven intervals (a 50 Hz driver on a 120 Hz clock) and a late arrival, as in the suite.
+def test_a_moving_reference_is_followed_without_lag_and_without_running_past_the_stop():
     servo = WheelServo(V_MAX, A_MAX, DT)
-    log = run(servo, 1.2, braking_profile, periods=(1 / 60, 1 / 40), delay=0.008)
+    log = run(servo, 1.2, braking_profile)
     truth = np.array([braking_profile(t)[0] for t in log[:, 0]])
-    error = log[:, 1] - truth
-    # Cruising, the servo is on the stream. That the braking has begun it learns only when the
-    # late set-point comes, and it has only the margin between its ramp and the stream's to
-    # catch up with: 0.01 rad is 0.75 mm at the rim.
-    cruising = (log[:, 0] > 0.4) & (log[:, 0] < 0.5)
-    assert np.max(np.abs(error[cruising])) < 1e-4
-    assert np.max(np.abs(error[log[:, 0] > 0.05])) < 0.01
-    stop = braking_profile(10.0)[0]
-    assert log[-1, 1] == pytest.approx(stop, abs=1e-4)
-    assert np.max(log[:, 1]) < stop + 2e-3                            # no overrun and back
-    rest = braking_profile(0.5)[1] / 45.0 + 0.5
-    assert np.all(np.abs(log[log[:, 0] > rest + 0.05, 2]) < 0.02)    # at rest with the stream
-    # Never beyond the servo's limits.
-    assert np.max(np.abs(np.diff(log[:, 2]))) <= A_MAX * DT * (1 + 1e-9)
+    # One step's worth of rate at most (the reference moves on during each step).
+    assert np.max(np.abs(log[:, 1] - truth)) < 6.67 * DT
+    # It comes to rest where the reference does, past it by at most 0.01 rad (0.75 mm at the
+    # rim: the proportional law closing the last step's error).
+    stop = braking_profile(2.0)[0]
+    assert np.max(log[:, 1]) <= stop + 0.01
+    assert log[-1, 1] == pytest.approx(stop, abs=1e-3)
+    assert abs(log[-1, 2]) < 1e-6
 
 
-def test_without_feed_forward_the_same_positions_trail_the_stream():
-    # The same stream as bare positions: the servo chases them, so it trails (this is what the
-    # velocities and due times buy).
+def test_a_still_reference_is_reached_on_the_trapezoid_within_the_limits():
     servo = WheelServo(V_MAX, A_MAX, DT)
-    t, pos, log = 0.0, 0.0, []
-    while t < 0.45:
-        if round(t / PERIOD, 6).is_integer():
-            p = braking_profile(t + PERIOD)[0]
-            servo.set_points([p, p], now=t)
-        pos += servo.command([pos, pos], t)[0] * DT
-        t = round(t + DT, 12)
-        log.append(braking_profile(t)[0] - pos)
-    assert max(log) > 0.1       # rad behind while cruising at 6.67 rad/s
+    servo.set_reference([20.0, -5.0])
+    wheel = np.zeros(2)
+    speeds = []
+    for _ in range(int(3.0 / DT)):
+        vel = servo.command(wheel)
+        speeds.append(vel.copy())
+        wheel = wheel + vel * DT
+    speeds = np.array(speeds)
+    np.testing.assert_allclose(wheel, [20.0, -5.0], atol=1e-3)
+    assert np.max(np.abs(speeds)) <= V_MAX + 1e-9
+    assert np.max(np.abs(np.diff(speeds, axis=0))) <= A_MAX * DT + 1e-9
+    # Time-optimal to within a few steps: 20 rad at 13.3 rad/s and 50 rad/s^2 takes
+    # 20 / 13.3 + 13.3 / 50 = 1.77 s.
+    reached = np.argmax(np.abs(np.cumsum(speeds[:, 0]) * DT - 20.0) < 0.01) * DT
+    assert reached == pytest.approx(20.0 / V_MAX + V_MAX / A_MAX, abs=0.1)
 
 
-def test_a_stream_that_stops_while_moving_is_held_close_to_where_it_ended():
-    servo = WheelServo(V_MAX, A_MAX, DT, hold_after=0.05)
-
-    def cruise(t):
-        return 6.67 * t, 6.67
-
-    log = run(servo, 0.4, cruise)
-    last_due = 0.38 + PERIOD       # the last set-point sent (t = 0.38 s) was due then
-    servo_pos = log[-1, 1]
-    log2 = run(servo, 1.0, position=servo_pos)
-    end = log2[-1, 1]
-    ref_end = cruise(last_due)[0] + 6.67 * 0.05
-    assert abs(log2[-1, 2]) < 1e-3 and end == pytest.approx(ref_end, abs=0.02)
-    # It ran on by the hold time plus its braking distance, no more.
-    assert end - cruise(last_due)[0] < 6.67 * 0.05 + 6.67 ** 2 / (2 * A_MAX) + 0.02
-
-
-def test_a_position_target_is_reached_on_the_trapezoid_within_the_limits():
+def test_a_held_wheel_restarts_from_its_measured_speed_when_let_go():
     servo = WheelServo(V_MAX, A_MAX, DT)
-    servo.set_points([20.0, -5.0], now=0.0)
-    pos = np.zeros(2)
-    vels = []
-    for k in range(int(4.0 / DT)):
-        v = servo.command(pos, k * DT)
-        pos = pos + v * DT
-        vels.append(v)
-    vels = np.array(vels)
-    assert pos == pytest.approx([20.0, -5.0], abs=1e-3)
-    assert np.max(np.abs(vels)) <= V_MAX + 1e-9
-    assert np.max(np.abs(np.diff(vels, axis=0))) <= A_MAX * DT * (1 + 1e-9)
-    # The long move cruised at the speed limit.
-    assert np.max(vels[:, 0]) == pytest.approx(V_MAX)
+    servo.set_reference([0.0, 0.0], [10.0, 10.0])
+    for _ in range(100):
+        servo.command([0.0, 0.0])       # the wheel is blocked: the command winds up
+    assert servo.velocity[0] > 10.0
+    # Released at rest: the command starts from the measured speed, one ramp step at a time.
+    vel = servo.command([0.0, 0.0], velocity=[0.0, 0.0])
+    assert np.all(np.abs(vel) <= A_MAX * DT + 1e-9)
 
 
-def test_a_set_point_due_far_ahead_is_a_position_target_and_masks_keep_the_other_wheel():
-    servo = WheelServo(V_MAX, A_MAX, DT, max_lead=0.2)
-    servo.set_points([1.0, 2.0], [5.0, 5.0], due=3.0, now=0.0)
-    ref, ff = servo.reference(0.1)
-    assert ref == pytest.approx([1.0, 2.0]) and ff == pytest.approx([0.0, 0.0])
-    servo.set_points([7.0, 9.0], [1.0, 1.0], due=0.12, now=0.1, mask=(False, True))
-    assert servo.target == pytest.approx([1.0, 9.0])
-    ref, ff = servo.reference(0.12)
-    assert ref == pytest.approx([1.0, 9.0]) and ff == pytest.approx([0.0, 1.0])
-
-
-@pytest.mark.parametrize('bad', [dict(positions=[math.nan, 0.0]),
-                                 dict(positions=[0.0, 0.0], velocities=[math.inf, 0.0]),
-                                 dict(positions=[0.0])])
-def test_bad_set_points_are_refused_and_change_nothing(bad):
+@pytest.mark.parametrize('bad', [
+    {'positions': [1.0, float('nan')]},
+    {'positions': [1.0]},
+    {'positions': [1.0, 2.0], 'velocities': [float('inf'), 0.0]},
+])
+def test_bad_references_are_refused_and_change_nothing(bad):
     servo = WheelServo(V_MAX, A_MAX, DT)
-    servo.set_points([1.0, 1.0], now=0.0)
-    with pytest.raises(ValueError):
-        servo.set_points(now=0.0, **bad)
-    assert servo.target == pytest.approx([1.0, 1.0])
+    servo.set_reference([1.0, 1.0])
+    with pytest.raises(ValueError, match='finite'):
+        servo.set_reference(**bad)
+    np.testing.assert_allclose(servo.target, [1.0, 1.0])
 
 
-@pytest.mark.parametrize('kwargs', [dict(max_velocity=0.0), dict(max_acceleration=-1.0),
-                                    dict(dt=math.nan), dict(gain=300.0)])
-def test_bad_servo_parameters_are_refused(kwargs):
-    args = dict(max_velocity=V_MAX, max_acceleration=A_MAX, dt=DT)
-    args.update(kwargs)
+@pytest.mark.parametrize('args', [
+    {'max_velocity': 0.0, 'max_acceleration': A_MAX, 'dt': DT},
+    {'max_velocity': V_MAX, 'max_acceleration': float('nan'), 'dt': DT},
+    {'max_velocity': V_MAX, 'max_acceleration': A_MAX, 'dt': DT, 'gain': 1000.0},
+])
+def test_bad_limits_are_refused(args):
     with pytest.raises(ValueError):
         WheelServo(**args)

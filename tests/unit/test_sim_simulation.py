@@ -5,11 +5,13 @@ import math
 import numpy as np
 import pytest
 
-from head_kinematics.description import HEAD_JOINTS, load_description
+from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS, load_description, WHEEL_JOINTS
+from sim_bridge.jtc import TrajectoryMsg, TrajectoryPoint
 from sim_bridge.render import FloorLayer, projection_matrix_from_K, SKY_RGB
 from sim_bridge.simulation import Pacer, RateMeter, Simulation, Ticker
 
 DESC = load_description()
+DESC_NAMES = ALL_JOINTS
 
 
 @pytest.fixture(scope='module')
@@ -46,33 +48,71 @@ def test_images_coincide_with_joint_states_and_stamps_advance(sim):
     assert np.allclose(np.diff(camera), 1 / 30) and min(camera) > 0.0
 
 
-def test_head_commands_reach_the_joints(sim):
+def trajectory(names, positions, tfs=0.5, velocities=(), stamp=0.0):
+    return TrajectoryMsg(joint_names=tuple(names), stamp=stamp, points=(TrajectoryPoint(
+        time_from_start=tfs, positions=tuple(positions), velocities=tuple(velocities),
+        accelerations=(), effort=()),))
+
+
+def test_head_trajectories_reach_the_joints_through_the_controller(sim):
     sim.reset()
-    clamped = sim.command_head({'left_eye_pan': 0.3, 'neck_tilt': 2.0})
-    assert clamped == ['neck_tilt']
+    target = dict.fromkeys(HEAD_JOINTS, 0.0)
+    target.update(left_eye_pan=0.3, neck_tilt=2.0)
+    reason, clamped = sim.command_head(trajectory(target, target.values()))
+    assert reason is None and clamped == ['neck_tilt']
     for _ in range(int(2.0 / sim.dt)):
         sim.step()
-    names, q, qd = sim.joint_state()
+    names, q, qd, effort = sim.joint_state()
     pos = dict(zip(names, q))
     assert pos['left_eye_pan'] == pytest.approx(0.3, abs=DESC.joint('left_eye_pan').step / 2)
     assert pos['neck_tilt'] <= DESC.joint('neck_tilt').upper
     assert pos['neck_tilt'] > DESC.joint('neck_tilt').upper - DESC.joint('neck_tilt').step
     assert all(pos[n] == 0.0 for n in HEAD_JOINTS if n not in ('left_eye_pan', 'neck_tilt'))
-    np.testing.assert_allclose(qd[:6], 0.0)
-    with pytest.raises(ValueError, match='unknown'):
-        sim.command_head({'jaw': 0.1})
+    # Steppers report no velocity, no joint reports effort (as a joint_state_broadcaster).
+    assert np.all(np.isnan(qd[:6])) and np.all(np.isnan(effort))
+    reason, _ = sim.command_head(trajectory(['jaw'] + list(HEAD_JOINTS[1:]), [0.1] * 6))
+    assert reason is not None and 'jaw' in reason
 
 
-def test_wheel_commands_far_from_the_wheel_are_refused(sim):
+def test_head_follows_the_interpolated_trajectory_not_a_jump(sim):
     sim.reset()
-    with pytest.raises(ValueError, match='from the wheel angle'):
-        sim.command_wheels({'left_wheel': 500.0}, max_jump=100.0)
-    np.testing.assert_allclose(sim.world.wheel_targets(), 0.0)
-    with pytest.raises(ValueError, match='unknown'):
-        sim.command_wheels({'front_wheel': 1.0})
-    sim.command_wheels({'right_wheel': 2.0}, max_jump=100.0)
-    np.testing.assert_allclose(sim.world.wheel_targets(), [0.0, 2.0])
+    target = [0.0, 0.0, 0.2, 0.0, 0.0, 0.0]
+    assert sim.command_head(trajectory(HEAD_JOINTS, target, tfs=1.0))[0] is None
+    for _ in range(int(0.5 / sim.dt)):
+        sim.step()
+    # Half-way through a linear 1 s trajectory the eye is half-way (the stepper could have
+    # been there in 0.2 s), within its following lag.
+    assert sim.joint_state()[1][2] == pytest.approx(0.1, abs=0.01)
+
+
+def test_wheel_trajectories_far_from_the_wheel_or_ending_in_motion_are_refused(sim):
     sim.reset()
+    reason = sim.command_wheels(trajectory(WHEEL_JOINTS, [500.0, 0.0]), max_jump=100.0)
+    assert 'from the wheel angle' in reason
+    reason = sim.command_wheels(trajectory(WHEEL_JOINTS, [1.0, 1.0], velocities=[1.0, 1.0]))
+    assert 'not zero' in reason
+    assert sim.command_wheels(trajectory(WHEEL_JOINTS, [0.0, 2.0], tfs=1.0)) is None
+    for _ in range(int(1.5 / sim.dt)):
+        sim.step()
+    np.testing.assert_allclose(sim.wheel_positions(), [0.0, 2.0], atol=0.02)
+    sim.reset()
+
+
+def test_split_joint_states_come_from_two_broadcasters_at_their_rates():
+    s = Simulation(DESC, joint_state_layout='split', joint_state_rate=100.0,
+                   wheel_joint_state_rate=50.0, extra_joints=('caster_swivel',),
+                   joint_names=[f'robot_{n}' for n in DESC_NAMES])
+    try:
+        counts = {'head': 0, 'wheels': 0}
+        for _ in range(240):
+            for group in s.step().joint_states:
+                counts[group] += 1
+        assert counts == {'head': 100, 'wheels': 50}
+        names, q, qd, _ = s.joint_state('wheels')
+        assert names == ('robot_left_wheel', 'robot_right_wheel', 'caster_swivel')
+        assert s.joint_state('head')[0][0] == 'robot_neck_pan'
+    finally:
+        s.close()
 
 
 def test_scenarios_overrides_and_reset(sim):
@@ -90,7 +130,7 @@ def test_scenarios_overrides_and_reset(sim):
     sim.step()
     np.testing.assert_allclose(sim.world.target_pose()[0], sim.scenario(0.0))
     # Reset: robot home, scenario time 0, simulated time keeps going.
-    sim.command_wheels({'left_wheel': 5.0, 'right_wheel': 5.0})
+    assert sim.command_wheels(trajectory(WHEEL_JOINTS, [5.0, 5.0], tfs=1.0)) is None
     for _ in range(240):
         sim.step()
     assert sim.world.robot_pose()[0][0] > 0.1

@@ -1,6 +1,9 @@
 """ROS 2 node ``sim_bridge``: the simulated robot on the ROS graph (topics of interfaces.md).
 
-The node is the clock: it publishes ``clock`` and stamps everything with simulated time. A
+The node is the clock: it publishes ``/clock`` (absolute: under a namespace the simulator's
+clock stays the one every node on simulated time listens to) and stamps everything with
+simulated time. Its command topics behave as Jazzy's joint_trajectory_controllers do
+(:mod:`sim_bridge.jtc`) and its ``joint_states`` as joint_state_broadcasters publish them. A
 dedicated thread steps the physics at a fixed rate, paces it to ``real_time_factor`` against
 the wall clock (when it cannot keep up, simulated time runs slower; physics is never skipped)
 and publishes at the configured rates of simulated time. Subscriptions and services run in the
@@ -15,27 +18,53 @@ import time
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_srvs.srv import Trigger
+from std_srvs.srv import SetBool, Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from head_kinematics.description import HEAD_JOINTS, WHEEL_JOINTS
+from head_kinematics.description import ALL_JOINTS
 from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter, image_from_array,
-                                       ParameterValueError, parse_trajectory_point,
-                                       parse_trajectory_setpoint, run_node,
-                                       SENSOR_PUB_QOS, sec_to_stamp, stamp_to_sec,
-                                       ThrottledWarnings)
+                                       ParameterValueError, run_node, SENSOR_PUB_QOS,
+                                       sec_to_stamp, stamp_to_sec, ThrottledWarnings)
 
+from .jtc import JtcParams, TrajectoryMsg, TrajectoryPoint
 from .scenarios import SCENARIOS
-from .simulation import Pacer, RateMeter, Simulation
+from .simulation import JOINT_STATE_LAYOUTS, Pacer, RateMeter, Simulation
 from .world import TARGET_TYPES
 
 _THROTTLE = 2.0  # s between repeated warnings of one kind
 _SIDES = ('left', 'right')
+_CONTROLLERS = ('head_controller', 'wheel_controller')
+_JTC_KEYS = ('allow_partial_joints_goal', 'allow_nonzero_velocity_at_trajectory_end',
+             'interpolate_from_desired_state', 'cmd_timeout',
+             'allow_integration_in_goal_trajectories')
+
+
+class _AsErrors:
+    """A logger whose warnings are errors: the controllers log rejections as errors."""
+
+    def __init__(self, logger):
+        self._logger = logger
+
+    def warning(self, text):
+        self._logger.error(text)
+
+
+def trajectory_from_msg(msg):
+    """The plain :class:`~sim_bridge.jtc.TrajectoryMsg` of a trajectory_msgs/JointTrajectory."""
+    stamp = msg.header.stamp
+    return TrajectoryMsg(
+        joint_names=tuple(msg.joint_names),
+        stamp=0.0 if stamp.sec == 0 and stamp.nanosec == 0 else stamp_to_sec(stamp),
+        points=tuple(TrajectoryPoint(
+            time_from_start=p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec,
+            positions=tuple(p.positions), velocities=tuple(p.velocities),
+            accelerations=tuple(p.accelerations), effort=tuple(p.effort))
+            for p in msg.points))
 
 
 class SimBridgeNode(Node):
@@ -54,9 +83,12 @@ class SimBridgeNode(Node):
         self._meter = RateMeter(window=max(2.0, self.stats_period))
         self._inbox = deque()
         self._warnings = ThrottledWarnings(self.get_logger(), _THROTTLE)
+        self._rejections = ThrottledWarnings(_AsErrors(self.get_logger()), _THROTTLE)
+        self._time_left = {}   # controller -> smallest time left (s) since the last stats
+        self._sim_rejections = {}   # kind -> count of wheel trajectories the sim refused
 
         self._pub_clock = self.create_publisher(
-            Clock, 'clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
+            Clock, '/clock', QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self._pub_joints = self.create_publisher(JointState, 'joint_states', SENSOR_PUB_QOS)
         self._pub_image = {s: self.create_publisher(Image, f'stereo/{s}/image_raw',
                                                     SENSOR_PUB_QOS) for s in _SIDES}
@@ -72,6 +104,7 @@ class SimBridgeNode(Node):
         self.create_subscription(PoseStamped, 'sim/set_target_pose', self._on_set_target,
                                  COMMAND_QOS)
         self.create_service(Trigger, 'sim_bridge/reset', self._on_reset)
+        self.create_service(SetBool, 'sim_bridge/hold_wheels', self._on_hold_wheels)
         self.add_on_set_parameters_callback(self._on_parameters)
         self._camera_info = {s: self._make_camera_info(s) for s in _SIDES}
 
@@ -80,15 +113,34 @@ class SimBridgeNode(Node):
         self._thread.start()
         self.get_logger().info(
             f'simulating at {p["physics_rate"]:g} Hz physics, cameras {p["camera_rate"]:g} Hz, '
-            f'joint states {p["joint_state_rate"]:g} Hz, real-time factor '
+            f'joint states {self._layout_text(p)}, real-time factor '
             f'{p["real_time_factor"]:g}, scenario {p["scenario"]!r}, target {p["target_type"]!r}')
+
+    @staticmethod
+    def _layout_text(p):
+        velocity = 'stepper velocity reported' if p['report_stepper_velocity'] else \
+            'stepper velocity NaN'
+        if p['joint_state_layout'] == 'single':
+            rates = f'{p["joint_state_rate"]:g} Hz from one broadcaster'
+        else:
+            rates = (f'head {p["joint_state_rate"]:g} Hz and wheels '
+                     f'{p["wheel_joint_state_rate"]:g} Hz from two broadcasters')
+        extra = f', extra joints {p["extra_joints"]}' if p['extra_joints'] else ''
+        return f'{rates} ({velocity}{extra})'
 
     @staticmethod
     def _make_simulation(p):
         """The simulation the parameters ``p`` describe (``ValueError`` if inconsistent)."""
+        controllers = {name: JtcParams(**{key: p[f'{name}.{key}'] for key in _JTC_KEYS})
+                       for name in _CONTROLLERS}
         return Simulation(
             physics_rate=p['physics_rate'], camera_rate=p['camera_rate'],
             joint_state_rate=p['joint_state_rate'], clock_rate=p['clock_rate'],
+            joint_state_layout=p['joint_state_layout'],
+            wheel_joint_state_rate=p['wheel_joint_state_rate'],
+            joint_names=p['joint_names'], stepper_velocity=p['report_stepper_velocity'],
+            extra_joints=p['extra_joints'], head_controller=controllers['head_controller'],
+            wheel_controller=controllers['wheel_controller'],
             target_type=p['target_type'], scenario=p['scenario'],
             scenario_params={
                 'orbit': {'lead_in': p['orbit_lead_in']},
@@ -112,9 +164,36 @@ class SimBridgeNode(Node):
             'camera_rate': d('camera_rate', 30.0, 'Stereo pairs per simulated second',
                              unit='Hz', min_value=1.0, max_value=120.0, read_only=True),
             'joint_state_rate': d('joint_state_rate', 120.0, 'joint_states per simulated '
-                                  'second (a multiple of camera_rate gives a joint state at '
-                                  'every image instant)', unit='Hz', min_value=100.0,
+                                  "second of the broadcaster (single) or of the head's "
+                                  '(split); a multiple of camera_rate gives a joint state at '
+                                  'every image instant', unit='Hz', min_value=10.0,
                                   max_value=1000.0, read_only=True),
+            'joint_state_layout': d('joint_state_layout', 'single', 'single: one '
+                                    'joint_state_broadcaster publishes all joints (one '
+                                    'controller manager); split: the head and the wheels each '
+                                    'have their own, at joint_state_rate and '
+                                    'wheel_joint_state_rate', choices=JOINT_STATE_LAYOUTS,
+                                    read_only=True),
+            'wheel_joint_state_rate': d('wheel_joint_state_rate', 50.0, 'split: joint_states '
+                                        "per simulated second of the wheels' broadcaster",
+                                        unit='Hz', min_value=10.0, max_value=1000.0,
+                                        read_only=True),
+            'report_stepper_velocity': d('report_stepper_velocity', False, 'The steppers '
+                                         'report a velocity; false: NaN, as open-loop steppers '
+                                         'with a position state interface only', read_only=True),
+            'joint_names': d('joint_names', list(ALL_JOINTS), "The robot's names of neck_pan, "
+                             'neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan, '
+                             'right_eye_tilt, left_wheel, right_wheel, in that order (the '
+                             "controllers' joints and the joint states use them)",
+                             read_only=True),
+            'extra_joints': self._declare_string_list(
+                'extra_joints', 'Further joints the broadcaster reports with the wheels '
+                '(casters, a torso): position 0, velocity and effort NaN'),
+            'wheel_target_window': d('wheel_target_window', 100.0, 'Wheel trajectories with a '
+                                     'point further than this from the wheel angle are refused '
+                                     'as bad input (100 rad is 7.5 m at the rim)', unit='rad',
+                                     min_value=1.0, max_value=1.0e6, read_only=True),
+            **self._declare_controllers(d),
             'clock_rate': d('clock_rate', 120.0, 'clock messages per simulated second; nodes on '
                             'simulated time see their timers quantised to this', unit='Hz',
                             min_value=10.0, max_value=1000.0, read_only=True),
@@ -124,10 +203,6 @@ class SimBridgeNode(Node):
             'stats_period': d('stats_period', 5.0, 'Wall time between logs / sim/stats of the '
                               'achieved real-time factor and render rate', unit='s',
                               min_value=0.5, max_value=3600.0, read_only=True),
-            'wheel_target_window': d('wheel_target_window', 100.0, 'Wheel targets further '
-                                     'than this from the wheel angle are refused as bad '
-                                     'input (100 rad is 7.5 m at the rim)', unit='rad',
-                                     min_value=1.0, max_value=1.0e6, read_only=True),
             'orbit_lead_in': d('orbit_lead_in', 2.0, 'orbit: time the target holds at its '
                                'start point before sweeping', unit='s', min_value=0.0,
                                max_value=60.0, read_only=True),
@@ -148,6 +223,39 @@ class SimBridgeNode(Node):
             'step_seed': d('step_seed', 0, 'step: seed of the point sequence',
                            min_value=0, max_value=2**31 - 1, read_only=True),
         }
+
+    def _declare_string_list(self, name, description):
+        descriptor = ParameterDescriptor(description=description, read_only=True,
+                                         type=ParameterType.PARAMETER_STRING_ARRAY)
+        value = list(self.declare_parameter(name, [], descriptor).value or [])
+        if not all(isinstance(v, str) and v for v in value):
+            raise ParameterValueError(f'parameter {name!r}: value {value!r}: expected a list of '
+                                      'non-empty names')
+        return value
+
+    @staticmethod
+    def _declare_controllers(d):
+        # The two joint_trajectory_controllers' parameters under their names, defaulting to
+        # Jazzy's (ros2_controllers' joint_trajectory_controller_parameters.yaml).
+        texts = {
+            'allow_partial_joints_goal': 'a trajectory may name a subset of the joints',
+            'allow_nonzero_velocity_at_trajectory_end': 'a trajectory may end moving (false: '
+                                                        'its last point must be at rest)',
+            'interpolate_from_desired_state': 'a new trajectory starts from the last desired '
+                                              'state instead of the measured one',
+            'allow_integration_in_goal_trajectories': 'points may give velocities or '
+                                                      'accelerations without positions',
+        }
+        out = {}
+        for name in _CONTROLLERS:
+            for key, text in texts.items():
+                out[f'{name}.{key}'] = d(f'{name}.{key}', False, f'{name}: {text} (Jazzy '
+                                         'default false)', read_only=True)
+            out[f'{name}.cmd_timeout'] = d(
+                f'{name}.cmd_timeout', 0.0, f'{name}: hold where the joints are once a '
+                'trajectory is this old (0: never, the Jazzy default)', unit='s',
+                min_value=0.0, max_value=3600.0, read_only=True)
+        return out
 
     def _on_parameters(self, params):
         for param in params:
@@ -170,38 +278,58 @@ class SimBridgeNode(Node):
         self._warnings.warn(text, kind=key)
 
     def _on_head_command(self, msg):
-        try:
-            targets = parse_trajectory_point(msg, HEAD_JOINTS)
-        except ValueError as exc:
-            self._warn(f'head command dropped: {exc}')
-            return
-        self._inbox.append(lambda: self._apply_head(targets))
+        traj = trajectory_from_msg(msg)
+        self._inbox.append(lambda: self._apply_head(traj))
 
-    def _apply_head(self, targets):
-        clamped = self.sim.command_head(targets)
+    def _apply_head(self, traj):
+        reason, clamped = self.sim.command_head(traj)
+        if reason is not None:
+            self._rejected('head_controller', reason)
+            return
+        self._note_time_left('head_controller')
         if clamped:
-            self._warn('head command clamped to the joint range: ' + ', '.join(
-                f'{n} {targets[n]:.4f} rad' for n in clamped), key='clamped')
+            self._warn('head trajectory beyond the joint range, clamped: ' + ', '.join(clamped),
+                       key='clamped')
 
     def _on_wheel_command(self, msg):
-        try:
-            targets, velocities, lead = parse_trajectory_setpoint(msg, WHEEL_JOINTS)
-        except ValueError as exc:
-            self._warn(f'wheel command dropped: {exc}')
-            return
-        stamp = stamp_to_sec(msg.header.stamp)
-        self._inbox.append(lambda: self._apply_wheels(targets, velocities, stamp, lead))
+        traj = trajectory_from_msg(msg)
+        self._inbox.append(lambda: self._apply_wheels(traj))
 
-    def _apply_wheels(self, targets, velocities, stamp, lead):
-        # A point is due at header.stamp + time_from_start; a zero stamp (or one off the sim
-        # clock by more than a second) means "from now", as a trajectory controller takes it.
-        now = self.sim.time
-        start = stamp if stamp > 0.0 and abs(stamp - now) <= 1.0 else now
-        try:
-            self.sim.command_wheels(targets, max_jump=self.wheel_target_window,
-                                    velocities=velocities, due=start + lead)
-        except ValueError as exc:
-            self._warn(f'wheel command dropped: {exc}', key='wheel window')
+    def _apply_wheels(self, traj):
+        counted = self.sim.wheel_controller.rejected
+        reason = self.sim.command_wheels(traj, max_jump=self.wheel_target_window)
+        if reason is not None:
+            # The simulator's own check (wheel_target_window) comes before the controller's.
+            self._rejected('wheel_controller', reason, None if
+                           self.sim.wheel_controller.rejected > counted else 'wheel_window')
+            return
+        self._note_time_left('wheel_controller')
+
+    def _rejected(self, controller, reason, kind=None):
+        if kind is None:
+            kind = getattr(self.sim, controller).last_rejection_kind
+        else:
+            self._sim_rejections[kind] = self._sim_rejections.get(kind, 0) + 1
+        self._rejections.warn(f'{controller}: {reason}', kind=(controller, kind))
+
+    def _note_time_left(self, controller):
+        left = getattr(self.sim, controller).last_time_left
+        if left is not None:
+            self._time_left[controller] = min(self._time_left.get(controller, math.inf), left)
+
+    def _on_hold_wheels(self, request, response):
+        done = threading.Event()
+
+        def hold():
+            self.sim.hold_wheels(request.data)
+            done.set()
+        self._inbox.append(hold)
+        response.success = done.wait(5.0)
+        response.message = (('wheels held' if request.data else 'wheels released')
+                            if response.success else 'the simulation loop did not respond')
+        if response.success:
+            self.get_logger().info(f'{response.message} at t = {self.sim.time:.3f} s')
+        return response
 
     def _on_set_target(self, msg):
         p = msg.pose.position
@@ -244,8 +372,8 @@ class SimBridgeNode(Node):
                 stamp = sec_to_stamp(sim.time)
                 if due.clock:
                     self._pub_clock.publish(Clock(clock=stamp))
-                if due.joint_state:
-                    self._publish_joint_state(stamp)
+                if due.joint_states:
+                    self._publish_joint_states(stamp, due.joint_states)
                 if due.camera:
                     t0 = time.perf_counter()
                     left, right = sim.render()
@@ -262,14 +390,17 @@ class SimBridgeNode(Node):
                 self.get_logger().fatal(f'simulation loop stopped: {exc!r}')
                 raise
 
-    def _publish_joint_state(self, stamp):
-        names, positions, velocities = self.sim.joint_state()
-        msg = JointState()
-        msg.header.stamp = stamp
-        msg.name = list(names)
-        msg.position = [float(v) for v in positions]
-        msg.velocity = [float(v) for v in velocities]
-        self._pub_joints.publish(msg)
+    def _publish_joint_states(self, stamp, groups):
+        for group in groups:
+            names, positions, velocities, efforts = self.sim.joint_state(group)
+            msg = JointState()
+            msg.header.stamp = stamp
+            msg.header.frame_id = 'base_link'   # as joint_state_broadcaster's frame_id
+            msg.name = list(names)
+            msg.position = [float(v) for v in positions]
+            msg.velocity = [float(v) for v in velocities]
+            msg.effort = [float(v) for v in efforts]
+            self._pub_joints.publish(msg)
         for pub, (xyz, quat) in ((self._pub_robot, self.sim.world.robot_pose()),
                                  (self._pub_target, self.sim.world.target_pose())):
             pose = PoseStamped()
@@ -316,6 +447,20 @@ class SimBridgeNode(Node):
             ('real_time_factor', rtf), ('stereo_pairs_per_s', pairs),
             ('render_ms_per_image', render_ms), ('sim_time_s', self.sim.time),
             ('scenario_time_s', self.sim.scenario_time))]
+        for name in _CONTROLLERS:
+            jtc = getattr(self.sim, name)
+            status.values.append(KeyValue(key=f'{name}.accepted', value=str(jtc.accepted)))
+            counts = dict(jtc.rejections)
+            if name == 'wheel_controller':
+                counts.update(self._sim_rejections)
+            status.values.append(KeyValue(key=f'{name}.rejected',
+                                          value=str(sum(counts.values()))))
+            for kind, count in sorted(counts.items()):
+                status.values.append(KeyValue(key=f'{name}.rejected.{kind}', value=str(count)))
+            left = self._time_left.pop(name, None)
+            if left is not None:
+                status.values.append(KeyValue(key=f'{name}.min_time_left_ms',
+                                              value=f'{1e3 * left:.6g}'))
         status.values.append(KeyValue(key='scenario', value=self.sim.scenario.name))
         msg = DiagnosticArray(status=[status])
         msg.header.stamp = stamp

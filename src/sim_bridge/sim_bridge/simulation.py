@@ -1,6 +1,11 @@
-"""The simulation loop's logic: world, steppers, wheel servos, scenario and schedules. No rclpy.
+"""The simulation loop's logic: world, controllers, steppers, wheel servos, scenario and
+schedules. No rclpy.
 
-:class:`Simulation` advances everything by one fixed physics step at a time and says which
+:class:`Simulation` is the hardware and its ros2_control layer: two joint_trajectory_controllers
+(:mod:`sim_bridge.jtc`, one for the six head joints, one for the two wheels) updated at every
+physics step, the stepper drivers and the wheel servos below them following their output, and
+joint_state_broadcasters (one for all joints, or one for the head and one for the wheels, each
+at its own rate). It advances everything by one fixed physics step at a time and says which
 publications are due at the new instant; :class:`Pacer` keeps simulated time in step with the
 wall clock at a real-time factor (slowing simulated time when it cannot keep up, never skipping
 physics); :class:`RateMeter` measures what was achieved. The node only moves data between this
@@ -14,13 +19,19 @@ import time as _time
 
 import numpy as np
 
-from head_kinematics.description import HEAD_JOINTS, load_description, WHEEL_JOINTS
+from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS, load_description
 
+from .jtc import JointTrajectoryController, JtcParams
 from .scenarios import make_scenario, SCENARIOS
 from .stepper import StepperBank
 from .world import SimWorld
 
-__all__ = ['Ticker', 'Due', 'Simulation', 'Pacer', 'RateMeter']
+__all__ = ['Ticker', 'Due', 'Simulation', 'Pacer', 'RateMeter', 'JOINT_STATE_LAYOUTS']
+
+#: How the joint states are published: ``single``, one broadcaster for every joint (one
+#: controller manager); ``split``, one for the head and one for the wheels at their own rates
+#: (a head and a base on separate hardware).
+JOINT_STATE_LAYOUTS = ('single', 'split')
 
 
 class Ticker:
@@ -44,11 +55,17 @@ class Ticker:
 
 @dataclass
 class Due:
-    """What to publish at this instant."""
+    """What to publish at this instant: ``joint_states`` names the broadcasters due
+    (``'all'``, or ``'head'`` and ``'wheels'``; see :meth:`Simulation.joint_state`)."""
 
     clock: bool = False
-    joint_state: bool = False
+    joint_states: tuple = ()
     camera: bool = False
+
+    @property
+    def joint_state(self):
+        """True if any joint state is due."""
+        return bool(self.joint_states)
 
 
 class Simulation:
@@ -67,23 +84,69 @@ class Simulation:
         One of :data:`~sim_bridge.scenarios.SCENARIOS`.
     scenario_params : dict, optional
         Keyword arguments by scenario name, e.g. ``{'step': {'jump_max': 0.35}}``.
+    joint_state_layout : str
+        One of :data:`JOINT_STATE_LAYOUTS`; with ``split`` the head's joint states come at
+        ``joint_state_rate`` and the wheels' at ``wheel_joint_state_rate``.
+    joint_names : sequence of str, optional
+        The robot's names of the 8 joints, in the order of ``ALL_JOINTS`` (the controllers'
+        joints and the joint states use them).
+    stepper_velocity : bool
+        The steppers report a velocity; False: NaN, as open-loop steppers with a position
+        state interface only (the head controller then has no velocity state either).
+    extra_joints : sequence of str
+        Further joints the broadcaster reports (casters, a torso): position 0, the rest NaN.
+    head_controller, wheel_controller : JtcParams
+        The two joint_trajectory_controllers' parameters (Jazzy's defaults by default).
     """
 
     def __init__(self, description=None, physics_rate=240.0, camera_rate=30.0,
                  joint_state_rate=120.0, clock_rate=120.0, target_type='sphere',
-                 scenario='static', scenario_params=None):
+                 scenario='static', scenario_params=None, joint_state_layout='single',
+                 wheel_joint_state_rate=50.0, joint_names=None, stepper_velocity=False,
+                 extra_joints=(), head_controller=JtcParams(), wheel_controller=JtcParams()):
         for name, rate in (('physics_rate', physics_rate), ('camera_rate', camera_rate),
-                           ('joint_state_rate', joint_state_rate), ('clock_rate', clock_rate)):
+                           ('joint_state_rate', joint_state_rate), ('clock_rate', clock_rate),
+                           ('wheel_joint_state_rate', wheel_joint_state_rate)):
             if not (math.isfinite(rate) and rate > 0.0):
                 raise ValueError(f'{name} must be a positive rate in Hz, got {rate!r}')
-        if physics_rate < max(camera_rate, joint_state_rate, clock_rate):
+        if joint_state_layout not in JOINT_STATE_LAYOUTS:
+            raise ValueError(f'joint_state_layout must be one of {JOINT_STATE_LAYOUTS}, got '
+                             f'{joint_state_layout!r}')
+        rates = [camera_rate, joint_state_rate, clock_rate]
+        if joint_state_layout == 'split':
+            rates.append(wheel_joint_state_rate)
+        if physics_rate < max(rates):
             raise ValueError('physics_rate must be at least the publication rates')
+        names = tuple(ALL_JOINTS if joint_names is None else joint_names)
+        extra = tuple(extra_joints)
+        if (len(names) != len(ALL_JOINTS) or len(set(names + extra)) != len(names + extra) or
+                not all(isinstance(n, str) and n for n in names + extra)):
+            raise ValueError(f'joint_names must be {len(ALL_JOINTS)} distinct names (in the '
+                             f'order {list(ALL_JOINTS)}) and extra_joints others, got '
+                             f'{list(names)} and {list(extra)}')
+        self.joint_names = names
+        self.extra_joints = extra
+        self.layout = joint_state_layout
+        self.stepper_velocity = bool(stepper_velocity)
         self.description = description if description is not None else load_description()
         self.dt = 1.0 / float(physics_rate)
-        self.rates = {'camera': float(camera_rate), 'joint_state': float(joint_state_rate),
-                      'clock': float(clock_rate)}
+        self.rates = {'camera': float(camera_rate), 'clock': float(clock_rate)}
+        if self.layout == 'single':
+            self.rates['joint_state:all'] = float(joint_state_rate)
+        else:
+            self.rates['joint_state:head'] = float(joint_state_rate)
+            self.rates['joint_state:wheels'] = float(wheel_joint_state_rate)
         self.world = SimWorld(self.description, dt=self.dt, target_type=target_type)
         self.stepper = StepperBank.from_description(self.description, HEAD_JOINTS)
+        self.head_controller = JointTrajectoryController(
+            names[:6], head_controller, has_velocity_state=self.stepper_velocity,
+            name='head_controller', update_period=self.dt)
+        self.wheel_controller = JointTrajectoryController(
+            names[6:], wheel_controller, has_velocity_state=True, name='wheel_controller',
+            update_period=self.dt, angle_wraparound=None)
+        spec = [self.description.joint(n) for n in HEAD_JOINTS]
+        self._head_lower = np.array([j.lower for j in spec])
+        self._head_upper = np.array([j.upper for j in spec])
         self.scenario_params = {k: dict(v) for k, v in (scenario_params or {}).items()}
         unknown = set(self.scenario_params) - set(SCENARIOS)
         if unknown:
@@ -123,44 +186,44 @@ class Simulation:
         self._override = p
         self._place_target()
 
-    def command_head(self, targets):
-        """Stepper targets ``{joint: rad}`` from now on; returns the names that were clamped."""
-        unknown = [n for n in targets if n not in HEAD_JOINTS]
-        if unknown:
-            raise ValueError(f'unknown head joints {unknown}')
-        return self.stepper.command(dict(targets), self.time)
+    def command_head(self, msg):
+        """A head trajectory (:class:`~sim_bridge.jtc.TrajectoryMsg`) for the head controller.
 
-    def command_wheels(self, targets, max_jump=math.inf, velocities=None, due=None):
-        """Absolute wheel position targets ``{wheel: rad}``; unnamed wheels keep theirs.
-
-        With ``velocities`` ``{wheel: rad/s}`` and ``due`` (sim time, s) they are streamed
-        set-points: be there, turning at that rate, at ``due`` (see :mod:`sim_bridge.servo`).
-        A target more than ``max_jump`` rad from the wheel's angle is refused (``ValueError``)
-        and nothing changes.
+        Returns ``(reason, clamped)``: the controller's reason for rejecting it (None when
+        accepted), and the names of the joints some point of an accepted one puts outside
+        their range (the steppers clamp those).
         """
-        positions = self.world.wheel_targets()
-        rates = np.zeros(2)
-        mask = [False, False]
-        angles = self.wheel_positions()
-        for name, value in targets.items():
-            if name not in WHEEL_JOINTS:
-                raise ValueError(f'unknown wheel joint {name!r}')
-            if not math.isfinite(value):
-                raise ValueError(f'wheel target of {name} is not finite')
-            i = WHEEL_JOINTS.index(name)
-            if abs(value - angles[i]) > max_jump:
-                raise ValueError(f'{name} target {value:.3f} rad is {abs(value - angles[i]):.1f}'
-                                 f' rad from the wheel angle (more than {max_jump:g} rad)')
-            positions[i] = float(value)
-            mask[i] = True
-            if velocities is not None:
-                rate = float(velocities.get(name, 0.0))
-                if not math.isfinite(rate):
-                    raise ValueError(f'wheel velocity of {name} is not finite')
-                rates[i] = rate
-        self.world.set_wheel_setpoints(positions, rates,
-                                       None if velocities is None or due is None else due,
-                                       mask=mask)
+        reason = self.head_controller.receive(msg, self.time)
+        if reason is not None:
+            return reason, []
+        clamped = set()
+        index = {n: i for i, n in enumerate(self.joint_names[:6])}
+        for point in msg.points:
+            for name, value in zip(msg.joint_names, point.positions):
+                i = index[name]
+                if not self._head_lower[i] <= value <= self._head_upper[i]:
+                    clamped.add(name)
+        return None, sorted(clamped)
+
+    def command_wheels(self, msg, max_jump=math.inf):
+        """A wheel trajectory (:class:`~sim_bridge.jtc.TrajectoryMsg`) for the wheel
+        controller; returns the reason it was rejected, or None.
+
+        Besides the controller's own rules, a point more than ``max_jump`` rad from its wheel's
+        angle is refused: no driver means that.
+        """
+        angles = dict(zip(self.joint_names[6:], self.wheel_positions()))
+        for k, point in enumerate(msg.points):
+            for name, value in zip(msg.joint_names, point.positions):
+                if name in angles and abs(value - angles[name]) > max_jump:
+                    return (f'point {k} puts {name} at {value:.3f} rad, '
+                            f'{abs(value - angles[name]):.1f} rad from the wheel angle (more '
+                            f'than {max_jump:g} rad)')
+        return self.wheel_controller.receive(msg, self.time)
+
+    def hold_wheels(self, held):
+        """Block the wheels (``held`` true), as an obstacle would, or let them go."""
+        self.world.hold_wheels(held)
 
     def wheel_positions(self):
         """Current wheel angles (rad), (left, right)."""
@@ -174,6 +237,8 @@ class Simulation:
         self.world.reset()
         self.world.time = self.time
         self.stepper.reset(time=self.time)
+        self.head_controller.reset(np.zeros(6))
+        self.wheel_controller.reset(self.wheel_positions())
         self.scenario_start = self.time
         self._override = None
         self._place_target()
@@ -189,21 +254,57 @@ class Simulation:
         self.world.set_target_position(p)
 
     def step(self):
-        """Advance one physics step; returns the :class:`Due` publications of the new instant."""
-        # The head joints stay where the steppers were at the start of the step and are put
-        # where they are at its end (kinematic).
+        """Advance one physics step; returns the :class:`Due` publications of the new instant.
+
+        The controllers update at the start of the step from the state measured then (the
+        controller manager's read, update, write), the steppers and wheel servos follow their
+        output during it. The head joints stay where the steppers were at the start of the step
+        and are put where they are at its end (kinematic).
+        """
+        now = self.time
+        q, qd = self.world.joint_positions(), self.world.joint_velocities()
+        head = self.head_controller.update(now, q[:6], qd[:6] if self.stepper_velocity else None)
+        self._command_steppers(head.positions, now)
+        wheels = self.wheel_controller.update(now, q[6:8], qd[6:8])
+        self.world.set_wheel_reference(wheels.positions, wheels.velocities)
         self._step_index += 1
         self.time = self._step_index * self.dt
         self.world.step(head=self.stepper.state(self.time))
         self._place_target()
         return Due(clock=self._tickers['clock'].due(self.time),
-                   joint_state=self._tickers['joint_state'].due(self.time),
+                   joint_states=tuple(name.split(':')[1] for name in self.rates
+                                      if name.startswith('joint_state:') and
+                                      self._tickers[name].due(self.time)),
                    camera=self._tickers['camera'].due(self.time))
 
-    def joint_state(self):
-        """``(names, positions rad, velocities rad/s)`` of all 8 joints at this instant."""
-        return (HEAD_JOINTS + WHEEL_JOINTS, self.world.joint_positions(),
-                self.world.joint_velocities())
+    def _command_steppers(self, positions, now):
+        # A stepper driver takes a new target whenever the commanded position moves to
+        # another step; between such changes it keeps running the profile it has.
+        targets = self.stepper.quantize(np.clip(positions, self._head_lower, self._head_upper))
+        changed = np.nonzero(targets != self.stepper.targets())[0]
+        if changed.size:
+            self.stepper.command({HEAD_JOINTS[i]: float(targets[i]) for i in changed}, now)
+
+    def joint_state(self, group='all'):
+        """``(names, positions rad, velocities rad/s, efforts)`` of a broadcaster at this
+        instant: ``'all'`` joints, the ``'head'`` or the ``'wheels'``.
+
+        Names are the robot's (``joint_names``); extra joints come with the wheels (or all),
+        at position 0. Velocities are NaN where a joint has no velocity state (steppers,
+        unless ``stepper_velocity``), efforts are NaN (no joint reports effort).
+        """
+        q, qd = self.world.joint_positions(), self.world.joint_velocities()
+        if not self.stepper_velocity:
+            qd = qd.copy()
+            qd[:6] = math.nan
+        take = {'all': slice(0, 8), 'head': slice(0, 6), 'wheels': slice(6, 8)}[group]
+        names = self.joint_names[take]
+        positions, velocities = list(q[take]), list(qd[take])
+        if group != 'head' and self.extra_joints:
+            names = names + self.extra_joints
+            positions += [0.0] * len(self.extra_joints)
+            velocities += [math.nan] * len(self.extra_joints)
+        return names, positions, velocities, [math.nan] * len(names)
 
     def render(self):
         """``(left_rgb, right_rgb)`` (H, W, 3) uint8 at this instant."""

@@ -2,7 +2,8 @@
 
 No rclpy here. :class:`SimWorld` owns one headless PyBullet client (``DIRECT``, TinyRenderer).
 The head joints are kinematic (the stepper model decides where they are); the wheels are
-velocity-limited position servos that move the base through wheel-ground contact only.
+velocity-limited position servos (:mod:`sim_bridge.servo`) that move the base through
+wheel-ground contact only, and can be blocked (:meth:`SimWorld.hold_wheels`).
 
 Frames: ``world`` is the simulator frame, the robot starts at its origin facing +x.
 Quaternions are in ROS / Bullet order (x, y, z, w).
@@ -221,6 +222,8 @@ class SimWorld:
         self._head_q = np.zeros(6)
         self._head_qd = np.zeros(6)
         self._servo.reset()
+        self._wheels_held = False
+        self._servo_restart = False
         self._apply_head()
         self.time = 0.0
         self.set_target_position((1.5, 0.2, 1.25))
@@ -245,10 +248,18 @@ class SimWorld:
     def _physics_step(self, head=None):
         cid = self._cid
         states = pybullet.getJointStates(self._robot, self._wheel_idx, physicsClientId=cid)
-        vel = self._servo.command([st[0] for st in states], self.time)
+        if self._wheels_held:
+            # Blocked: the motors stall against whatever holds the wheels.
+            vel, force = [0.0, 0.0], self._hold_torque
+            self._servo_restart = True
+        else:
+            measured = [st[1] for st in states] if self._servo_restart else None
+            self._servo_restart = False
+            vel, force = self._servo.command([st[0] for st in states], measured), \
+                self._wheel_torque
         pybullet.setJointMotorControlArray(
             self._robot, self._wheel_idx, pybullet.VELOCITY_CONTROL,
-            targetVelocities=[float(v) for v in vel], forces=[self._wheel_torque] * 2,
+            targetVelocities=[float(v) for v in vel], forces=[force] * 2,
             physicsClientId=cid)
         pybullet.stepSimulation(physicsClientId=cid)
         # The steppers are kinematic: put the head exactly where the stepper model says, the
@@ -262,6 +273,8 @@ class SimWorld:
 
     #: Max wheel motor torque, N m.
     _wheel_torque = 20.0
+    #: Torque (N m) that holds a blocked wheel (far above what the motor can give).
+    _hold_torque = 500.0
 
     def step(self, n=1, head=None):
         """Advance the physics by ``n`` fixed time steps (``n * dt`` s of simulated time).
@@ -287,13 +300,21 @@ class SimWorld:
 
     def set_wheel_targets(self, left, right):
         """Absolute position targets (rad) of the wheel servos; reached at the servo's limits."""
-        self._servo.set_points((left, right), now=self.time)
+        self._servo.set_reference((left, right))
 
-    def set_wheel_setpoints(self, positions, velocities, due, mask=(True, True)):
-        """Streamed wheel set-points: be at ``positions`` (rad) turning at ``velocities``
-        (rad/s) at sim time ``due`` (s); wheels where ``mask`` is false keep theirs. See
-        :mod:`sim_bridge.servo`."""
-        self._servo.set_points(positions, velocities, due, now=self.time, mask=mask)
+    def set_wheel_reference(self, positions, velocities):
+        """The wheel servos' reference from now on: ``positions`` (rad) moving at
+        ``velocities`` (rad/s), what the wheel trajectory controller outputs at this update."""
+        self._servo.set_reference(positions, velocities)
+
+    def hold_wheels(self, held):
+        """Block both wheels (``held`` true) as an obstacle or a hand would, or let them go."""
+        self._wheels_held = bool(held)
+
+    @property
+    def wheels_held(self):
+        """True while the wheels are blocked (:meth:`hold_wheels`)."""
+        return self._wheels_held
 
     def set_floor_friction(self, mu):
         """Friction coefficient of the floor (1.0 by default); 0 makes the wheels spin freely."""
