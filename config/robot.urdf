@@ -125,4 +125,82 @@
     <child link="right_camera_optical_frame"/>
     <origin xyz="0.03 0.0 0.0" rpy="-1.570796326795 0.0 -1.570796326795"/>
   </joint>
+  <ros2_control name="active_vision_head" type="system">
+    <hardware>
+      <plugin>mock_components/GenericSystem</plugin>
+      <param name="calculate_dynamics">true</param>
+    </hardware>
+    <joint name="neck_pan">
+      <command_interface name="position">
+        <param name="min">-0.5235987755982988</param>
+        <param name="max">0.5235987755982988</param>
+      </command_interface>
+      <state_interface name="position">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+    </joint>
+    <joint name="neck_tilt">
+      <command_interface name="position">
+        <param name="min">-0.5235987755982988</param>
+        <param name="max">0.5235987755982988</param>
+      </command_interface>
+      <state_interface name="position">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+    </joint>
+    <joint name="left_eye_pan">
+      <command_interface name="position">
+        <param name="min">-0.7853981633974483</param>
+        <param name="max">0.7853981633974483</param>
+      </command_interface>
+      <state_interface name="position">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+    </joint>
+    <joint name="left_eye_tilt">
+      <command_interface name="position">
+        <param name="min">-0.7853981633974483</param>
+        <param name="max">0.7853981633974483</param>
+      </command_interface>
+      <state_interface name="position">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+    </joint>
+    <joint name="right_eye_pan">
+      <command_interface name="position">
+        <param name="min">-0.7853981633974483</param>
+        <param name="max">0.7853981633974483</param>
+      </command_interface>
+      <state_interface name="position">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+    </joint>
+    <joint name="right_eye_tilt">
+      <command_interface name="position">
+        <param name="min">-0.7853981633974483</param>
+        <param name="max">0.7853981633974483</param>
+      </command_interface>
+      <state_interface name="position">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+    </joint>
+    <joint name="left_wheel">
+      <command_interface name="position"/>
+      <state_interface name="position">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+      <state_interface name="velocity">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+    </joint>
+    <joint name="right_wheel">
+      <command_interface name="position"/>
+      <state_interface name="position">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+      <state_interface name="velocity">
+        <param name="initial_value">0.0</param>
+      </state_interface>
+    </joint>
+  </ros2_control>
 </robot>

@@ -8,5 +8,6 @@ a node that dies (exit code or signal) and then stops the rest, or restarts it (
 * :mod:`launcher.supervisor`: process supervision, no ROS import (used by the demo and the
   end-to-end benchmark too).
 * :mod:`launcher.suite`: the node table of ``config/suite.yaml`` and the command lines.
+* :mod:`launcher.names`: namespaces (``--namespace /robot1``) and names resolved in them.
 * :mod:`launcher.cli`: the command line.
 """

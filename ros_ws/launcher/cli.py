@@ -6,6 +6,7 @@ Examples::
     python ros_ws/launcher sim_bridge head_state_publisher   # a subset
     python ros_ws/launcher -p sim_bridge:scenario:=approach -p use_sim_time:=true
     python ros_ws/launcher -r gaze_controller:target/point:=target/filtered --restart
+    python ros_ws/launcher --namespace /robot1               # every topic under /robot1
 
 Exit status: 0 after Ctrl-C (or when every node ended cleanly), 1 when a node crashed and was
 not (or could no longer be) restarted, 2 for a usage error.
@@ -45,6 +46,12 @@ def build_parser():
                    help='seconds to wait after SIGINT before SIGTERM (default 5)')
     p.add_argument('--domain-id', type=int, default=None, metavar='N',
                    help='ROS_DOMAIN_ID of the nodes (default: inherited)')
+    p.add_argument('--namespace', default='', metavar='NS',
+                   help='ROS namespace of every node (-r __ns:=NS), for example /robot1: '
+                        'the topics and services follow it, the sim clock stays /clock; '
+                        'the nodes get copies of their parameter files keyed /**/<node> '
+                        '(in DIR/params with --log-dir, else in a temporary folder) '
+                        '(default: the root namespace)')
     p.add_argument('--log-dir', default=None, metavar='DIR',
                    help="also write each node's output to DIR/<node>.log")
     p.add_argument('--config', default=None, metavar='PATH',
@@ -82,7 +89,10 @@ def main(argv=None):
         if args.domain_id is not None:
             env['ROS_DOMAIN_ID'] = str(args.domain_id)
         specs = node_specs(args.nodes or None, params=params, remaps=remaps,
-                           params_files=params_files, env=env, suite=suite)
+                           params_files=params_files, env=env, suite=suite,
+                           namespace=args.namespace,
+                           params_dir=(os.path.join(args.log_dir, 'params') if args.log_dir
+                                       else None))
     except (ValueError, FileNotFoundError) as exc:
         parser.print_usage(sys.stderr)
         print(f'launcher: error: {exc}', file=sys.stderr)

@@ -12,6 +12,10 @@
 
 If a node dies the launcher reports which and how; without ``--restart`` the suite stops, the
 demo still writes what it recorded and exits with status 1.
+
+With ``--namespace /robot1`` every node runs under that namespace; the demo's own node joins
+it, so it waits for, calls and analyses the suite's topics there (the clock stays ``/clock``).
+The recording keeps the names as they were on the graph (``/robot1/joint_states``).
 """
 
 import argparse
@@ -29,10 +33,12 @@ REPO = Path(__file__).resolve().parents[2]
 if str(REPO / 'ros_ws') not in sys.path:
     sys.path.insert(0, str(REPO / 'ros_ws'))
 
+from launcher.names import normalize_namespace, resolve_name  # noqa: E402
 from launcher.suite import node_specs  # noqa: E402
 from launcher.supervisor import Supervisor  # noqa: E402
 
-__all__ = ['main', 'SCENARIO_DURATION', 'wait_until_ready', 'machine_description']
+__all__ = ['main', 'SCENARIO_DURATION', 'wait_until_ready', 'machine_description',
+           'analysis_topics']
 
 #: Default simulated duration of each scenario (s): orbit = 2 s lead-in + 200 deg at 10 deg/s
 #: + settling; approach = turn + 1.6 m drive + stop; step = four 3 s holds.
@@ -62,6 +68,9 @@ def parse_args(argv=None):
     p.add_argument('--domain-id', type=int, default=None, metavar='N',
                    help='ROS_DOMAIN_ID (default: $DEMO_DOMAIN_ID or 73, a domain of the '
                         "demo's own, so that it does not meet other ROS graphs)")
+    p.add_argument('--namespace', default='', metavar='NS',
+                   help='ROS namespace of the suite, for example /robot1 (default: the root '
+                        'namespace); the sim clock stays /clock')
     p.add_argument('--ready-timeout', type=float, default=60.0, metavar='S',
                    help='wall seconds to wait for the nodes to connect (default 60)')
     p.add_argument('-p', '--param', action='append', default=[], metavar='NODE:NAME:=VALUE',
@@ -125,21 +134,31 @@ class LaunchLog:
         self.file.close()
 
 
-# Endpoints that show each node is up and connected: (what, kind, name, count).
+# Endpoints that show each node is up and connected: (what, kind, name, count). Names are the
+# suite's: relative ones resolve in the graph client's namespace, the clock is absolute.
 READY_CHECKS = {
-    'sim_bridge': [('publishers', '/clock', 1), ('publishers', '/joint_states', 1),
-                   ('subscribers', '/head_controller/joint_trajectory', 1),
-                   ('subscribers', '/wheel_controller/joint_trajectory', 1)],
-    'stereo_perception': [('subscribers', '/stereo/left/image_raw', 1),
-                          ('subscribers', '/stereo/right/image_raw', 1),
-                          ('publishers', '/target/point', 1)],
-    'gaze_controller': [('subscribers', '/target/point', 1),
-                        ('publishers', '/head_controller/joint_trajectory', 1),
-                        ('publishers', '/base_driver/goal', 1)],
-    'base_driver': [('subscribers', '/base_driver/goal', 1),
-                    ('publishers', '/wheel_controller/joint_trajectory', 1)],
-    'head_state_publisher': [('publishers', '/gaze/fixation_point', 1)],
+    'sim_bridge': [('publishers', '/clock', 1), ('publishers', 'joint_states', 1),
+                   ('subscribers', 'head_controller/joint_trajectory', 1),
+                   ('subscribers', 'wheel_controller/joint_trajectory', 1)],
+    'stereo_perception': [('subscribers', 'stereo/left/image_raw', 1),
+                          ('subscribers', 'stereo/right/image_raw', 1),
+                          ('publishers', 'target/point', 1)],
+    'gaze_controller': [('subscribers', 'target/point', 1),
+                        ('publishers', 'head_controller/joint_trajectory', 1),
+                        ('publishers', 'base_driver/goal', 1)],
+    'base_driver': [('subscribers', 'base_driver/goal', 1),
+                    ('publishers', 'wheel_controller/joint_trajectory', 1)],
+    'head_state_publisher': [('publishers', 'gaze/fixation_point', 1)],
 }
+
+
+def analysis_topics(namespace, topics):
+    """``{name recorded: name the analysis reads}`` for the suite run in ``namespace``.
+
+    ``topics`` are the root-namespace names of :data:`tools.analysis.RECORDED_FOR_ANALYSIS`
+    (``/joint_states``); each is recorded under the namespace (``/robot1/joint_states``) except
+    the simulator's clock, which is ``/clock`` in any namespace."""
+    return {t if t == '/clock' else resolve_name(t.lstrip('/'), namespace): t for t in topics}
 
 
 def wait_until_ready(client, supervisor, nodes, timeout, services=()):
@@ -214,15 +233,16 @@ def _start_approach(client, recorder, term, timeout=30.0):
     from std_srvs.srv import Trigger
     deadline = time.monotonic() + timeout
     term.say('[demo] approach: waiting for the eyes to find the target')
-    seen_before = recorder.counts.get('/target/point', 0)
-    while recorder.counts.get('/target/point', 0) <= seen_before:
+    points = client.resolve('target/point')
+    seen_before = recorder.counts.get(points, 0)
+    while recorder.counts.get(points, 0) <= seen_before:
         recorder.discover()
         if client.error is not None:
             return f'the demo stopped hearing the suite: {client.error!r}'
         if time.monotonic() > deadline:
             return 'the target was never seen'
         time.sleep(0.05)
-    response = client.call('/gaze_controller/approach', Trigger)
+    response = client.call('gaze_controller/approach', Trigger)
     term.say(f'[demo] gaze_controller/approach: {response.message}')
     return None if response.success else f'gaze_controller/approach: {response.message}'
 
@@ -258,6 +278,11 @@ def main(argv=None):
     if duration <= 0:
         term.say('[demo] --duration must be positive')
         return 2
+    try:
+        namespace = normalize_namespace(args.namespace)
+    except ValueError as exc:
+        term.say(f'[demo] --namespace: {exc}')
+        return 2
     stamp = datetime.now().strftime('%Y%m%d_%H%M%S')
     out = Path(args.out) if args.out else REPO / 'demo_output' / f'{args.scenario}_{stamp}'
     if out.exists() and any(out.iterdir()):
@@ -277,15 +302,18 @@ def main(argv=None):
 
     nodes = list(READY_CHECKS)
     params, gaze_mode = _params(args)
-    specs = node_specs(nodes, params=params, env={
-        'ROS_DOMAIN_ID': str(domain), 'RCUTILS_COLORIZED_OUTPUT': '0'})
+    # In a namespace the nodes get copies of their parameter files (keyed for any namespace),
+    # kept with the run so that the command lines in scenario.yaml stay valid.
+    specs = node_specs(nodes, params=params, namespace=namespace, params_dir=out / 'params',
+                       env={'ROS_DOMAIN_ID': str(domain), 'RCUTILS_COLORIZED_OUTPUT': '0'})
     log = LaunchLog(out / 'launch.log', term)
     sup = Supervisor(specs, restart=args.restart, sink=log)
     term.say(f'[demo] scenario {args.scenario} for {duration:g} s of simulated time, strategy '
-             f'{args.strategy}, eye policy {args.eye_policy}, ROS_DOMAIN_ID {domain}')
+             f'{args.strategy}, eye policy {args.eye_policy}, ROS_DOMAIN_ID {domain}'
+             + (f', namespace {namespace}' if namespace else ''))
     term.say(f'[demo] output in {out}')
 
-    client = GraphClient(domain, name='demo')
+    client = GraphClient(domain, name='demo', namespace=namespace)
     bag = None
     recorder = None
     t_start = t_end = None
@@ -294,9 +322,9 @@ def main(argv=None):
     wall_start = time.monotonic()
     try:
         sup.start_background()
-        services = [('/sim_bridge/reset', Trigger)]
+        services = [('sim_bridge/reset', Trigger)]
         if args.scenario == 'approach':
-            services.append(('/gaze_controller/approach', Trigger))
+            services.append(('gaze_controller/approach', Trigger))
         problem = wait_until_ready(client, sup, nodes, args.ready_timeout, services)
         if problem is None:
             term.say(f'[demo] all nodes connected after {time.monotonic() - wall_start:.1f} s')
@@ -304,7 +332,7 @@ def main(argv=None):
             recorder = TopicRecorder(client, bag, image_period=(
                 1.0 / args.image_rate if args.image_rate > 0 else 0.0))
             recorder.discover()
-            response = client.call('/sim_bridge/reset', Trigger)
+            response = client.call('sim_bridge/reset', Trigger)
             if not response.success:
                 problem = f'sim_bridge/reset failed: {response.message}'
         if problem is None:
@@ -370,7 +398,9 @@ def main(argv=None):
         return 1 if (crashed or problem) else (130 if interrupted else 1)
 
     term.say(f'[demo] analysing {bag.message_count} recorded messages')
-    messages = read_bag(out / 'recording', topics=RECORDED_FOR_ANALYSIS)
+    names = analysis_topics(namespace, RECORDED_FOR_ANALYSIS)
+    messages = ((names[topic], msg, log_ns) for topic, msg, log_ns
+                in read_bag(out / 'recording', topics=list(names)))
     run = build_run(messages, scenario=args.scenario, policy=_analysis_policy(args),
                     t_start=t_start, t_end=t_end)
     summary = summarize(run)
@@ -381,8 +411,8 @@ def main(argv=None):
     (out / 'summary.txt').write_text(text + '\n')
     (out / 'summary.json').write_text(json.dumps(summary, indent=2) + '\n')
     plots = write_all(run, out)
-    _describe(out, args, duration, domain, t_start, t_end, summary, plots, recorder, specs,
-              crashed or bool(problem) or interrupted, sup)
+    _describe(out, args, duration, domain, namespace, t_start, t_end, summary, plots,
+              recorder, specs, crashed or bool(problem) or interrupted, sup)
     term.say('[demo] wrote ' + ', '.join(p.name for p in plots) + ', summary.txt, '
              'summary.json, scenario.yaml, README.txt and recording/ (ros2 bag info '
              f'{out / "recording"})')
@@ -391,8 +421,8 @@ def main(argv=None):
     return 130 if interrupted else 0
 
 
-def _describe(out, args, duration, domain, t_start, t_end, summary, plots, recorder, specs,
-              incomplete, sup):
+def _describe(out, args, duration, domain, namespace, t_start, t_end, summary, plots,
+              recorder, specs, incomplete, sup):
     import yaml
     from tools.bag import bag_topics
     topics = bag_topics(out / 'recording')
@@ -407,6 +437,7 @@ def _describe(out, args, duration, domain, t_start, t_end, summary, plots, recor
         'machine': machine_description(),
         'git_commit': _git_commit(),
         'ros_domain_id': domain,
+        'namespace': namespace or '/',
         'image_rate_hz': args.image_rate or 'every frame',
         'nodes': {s.name: ' '.join(s.cmd) for s in specs},
         'node_events': [f'{e.name} {e.kind}' + (f' ({e.returncode})' if e.returncode else '')
@@ -436,11 +467,18 @@ Files
   scenario.yaml                this run's settings, node command lines, topics recorded
   launch.log                   every node's output, prefixed with its name
   recording/                   rosbag2 recording, MCAP storage, every topic
-
+{_params_line(namespace)}
 Open the recording with `ros2 bag info recording` / `ros2 bag play recording` on a ROS 2 Jazzy
 install, or with Foxglove (open recording/recording_0.mcap). Images were recorded {images}
 as sensor_msgs/Image (rgb8); the MCAP chunks are LZ4-compressed.
 """)
+
+
+def _params_line(namespace):
+    if not namespace:
+        return ''
+    return (f"  params/                      the nodes' parameter files, run under {namespace}\n"
+            "                               (each node's section keyed /**/<node>)\n")
 
 
 _SCENARIO_TEXT = {

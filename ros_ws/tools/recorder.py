@@ -1,7 +1,9 @@
 """Record every topic of a running suite into a rosbag2 MCAP recording, from Python.
 
 :class:`GraphClient` is an rclpy node in a private Context (its own executor thread): it
-follows the sim clock, waits for matched endpoints, calls services. :class:`TopicRecorder`
+follows the sim clock, waits for matched endpoints, calls services. Given the suite's namespace
+it lives in it, so the suite's relative names (``joint_states``, ``sim_bridge/reset``) resolve
+as the suite's nodes resolve them; the clock is ``/clock`` in any namespace. :class:`TopicRecorder`
 uses it to subscribe to every topic it discovers with *raw* subscriptions (the CDR bytes as
 published, exactly what ``ros2 bag record`` stores) and writes them to a
 :class:`tools.bag.BagWriter`. Images can be thinned to a lower rate (``image_period``, by their
@@ -19,6 +21,8 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
+from launcher.names import normalize_namespace, resolve_name  # ros_ws is on sys.path
+
 from .msgdefs import message_class
 
 __all__ = ['GraphClient', 'TopicRecorder', 'header_stamp_ns']
@@ -33,13 +37,26 @@ def header_stamp_ns(data):
 
 
 class GraphClient:
-    """A node in its own Context and domain, spinning in a background thread."""
+    """A node in its own Context and domain, spinning in a background thread.
 
-    def __init__(self, domain_id=None, name='suite_tools'):
+    Parameters
+    ----------
+    domain_id : int, optional
+        ROS_DOMAIN_ID (default: the environment's).
+    name : str
+        The node's name.
+    namespace : str
+        The suite's namespace (``'/robot1'``; ``''`` for the root): the node lives in it, so
+        relative names given to :meth:`publishers`, :meth:`call`, :meth:`set_parameters` ...
+        are the suite's. ``ValueError`` if it is not a valid namespace.
+    """
+
+    def __init__(self, domain_id=None, name='suite_tools', namespace=''):
+        self.namespace = normalize_namespace(namespace)
         self.context = rclpy.Context()
         kwargs = {} if domain_id is None else {'domain_id': int(domain_id)}
         rclpy.init(context=self.context, **kwargs)
-        self.node = Node(name, context=self.context)
+        self.node = Node(name, namespace=self.namespace or None, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.sim_time = None            # latest clock (s), None until one arrived
@@ -73,6 +90,10 @@ class GraphClient:
         self.clock_count += 1
         self._clock_wall = time.monotonic()
 
+    def resolve(self, name):
+        """The absolute name of ``name`` in the suite's namespace (``/clock`` stays)."""
+        return resolve_name(name, self.namespace)
+
     def clock_age(self):
         """Wall seconds since the last clock message (inf if none)."""
         return float('inf') if self._clock_wall is None else time.monotonic() - self._clock_wall
@@ -87,7 +108,7 @@ class GraphClient:
     # -- the graph -------------------------------------------------------------------------------
 
     def publishers(self, topic):
-        """Publishers on ``topic`` other than this node."""
+        """Publishers on ``topic`` (relative names: in the suite's namespace)."""
         return self.node.count_publishers(topic)
 
     def subscribers(self, topic):
@@ -117,12 +138,12 @@ class GraphClient:
         return future.result()
 
     def set_parameters(self, node_name, params, timeout=10.0):
-        """Set parameters of another node (``{name: value}``); returns the results."""
+        """Set parameters of a node of the suite (``{name: value}``); returns the results."""
         from rcl_interfaces.srv import SetParameters
         from rclpy.parameter import Parameter
         request = SetParameters.Request(parameters=[
             Parameter(k, value=v).to_parameter_msg() for k, v in params.items()])
-        return self.call(f'/{node_name}/set_parameters', SetParameters, request,
+        return self.call(f'{node_name}/set_parameters', SetParameters, request,
                          timeout).results
 
 

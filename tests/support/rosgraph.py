@@ -6,11 +6,18 @@
   remaps, and stops it with SIGINT.
 * :class:`Probe` is an rclpy node in its own Context, spinning in a thread, with waits on
   matched endpoints and on predicates: never a fixed sleep.
+
+Both take ``namespace=`` (``'/robot1'``): the node runs with ``-r __ns:=/robot1`` (and a copy
+of its parameter file keyed ``/**/<node>:``, since ``<node>:`` matches only ``/<node>``) and the
+probe lives in the same namespace, so the tests' relative names (``joint_states``,
+``sim_bridge/reset``) follow. The simulator's clock is ``/clock`` in any namespace: a probe in a
+namespace records it as ``'/clock'``, not ``'clock'``.
 """
 
 import itertools
 import os
 from pathlib import Path
+import re
 import signal
 import subprocess
 import threading
@@ -21,6 +28,7 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.validate_namespace import validate_namespace
 
 #: For a probe counting a sensor stream: best effort like the sensor-data profile (REP-2003), so
 #: it matches any publisher, but with a history deep enough (4 s at 120 Hz) that a probe thread
@@ -66,6 +74,16 @@ def executable_path(package, executable):
     return path
 
 
+def absolute_namespace(namespace):
+    """``namespace`` made absolute (``robot1`` -> ``/robot1``), ``''`` for the root; raises
+    rclpy's ``InvalidNamespaceException`` for an invalid one."""
+    if not namespace or namespace == '/':
+        return ''
+    ns = namespace if namespace.startswith('/') else '/' + namespace
+    validate_namespace(ns)
+    return ns
+
+
 def _default_sigint():
     # A test run started in the background inherits SIGINT ignored; the node must see it.
     signal.signal(signal.SIGINT, signal.SIG_DFL)
@@ -83,8 +101,9 @@ class NodeProcess:
     """One node as a separate process; its output goes to a log file under ``LOG_DIR``."""
 
     def __init__(self, package, executable, domain_id, params=None, params_file='default',
-                 remaps=None, name=None, env=None):
+                 remaps=None, name=None, env=None, namespace=''):
         self.package = package
+        self.namespace = absolute_namespace(namespace)
         self.executable = executable
         self.name = name or executable
         if params_file == 'default':
@@ -92,15 +111,24 @@ class NodeProcess:
             if not params_file.exists():
                 params_file = None
         cmd = [str(executable_path(package, executable)), '--ros-args']
+        LOG_DIR.mkdir(parents=True, exist_ok=True)
+        self.log_path = LOG_DIR / f'{self.name}_{domain_id}_{os.getpid()}.log'
+        if params_file and self.namespace:
+            text = Path(params_file).read_text(encoding='utf-8')
+            keyed = re.sub(rf'^{re.escape(self.name)}([ \t]*):', rf'/**/{self.name}\1:', text,
+                           flags=re.M)
+            if keyed != text:
+                params_file = self.log_path.with_suffix('.params.yaml')
+                params_file.write_text(keyed, encoding='utf-8')
         if params_file:
             cmd += ['--params-file', str(params_file)]
         for key, value in (params or {}).items():
             cmd += ['-p', f'{key}:={_format_value(value)}']
         for src, dst in (remaps or {}).items():
             cmd += ['-r', f'{src}:={dst}']
+        if self.namespace:
+            cmd += ['-r', f'__ns:={self.namespace}']
         self.cmd = cmd
-        LOG_DIR.mkdir(parents=True, exist_ok=True)
-        self.log_path = LOG_DIR / f'{self.name}_{domain_id}_{os.getpid()}.log'
         self._log = open(self.log_path, 'w')
         self.proc = subprocess.Popen(cmd, env=ros_env(domain_id, env), stdout=self._log,
                                      stderr=subprocess.STDOUT, start_new_session=True,
@@ -137,12 +165,14 @@ class NodeProcess:
 
 
 class Probe:
-    """A test-side rclpy node in a private Context, spinning in a background thread."""
+    """A test-side rclpy node in a private Context, spinning in a background thread; in
+    ``namespace`` (default: the root), where its relative topic and service names resolve."""
 
-    def __init__(self, domain_id, name='test_probe'):
+    def __init__(self, domain_id, name='test_probe', namespace=''):
+        self.namespace = absolute_namespace(namespace)
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain_id)
-        self.node = Node(name, context=self.context)
+        self.node = Node(name, namespace=self.namespace or None, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._lock = threading.Lock()

@@ -1,4 +1,5 @@
-"""The launcher's supervision, with tiny dummy child commands (no ROS)."""
+"""The launcher's supervision, with tiny dummy child commands (no ROS), its command lines and
+its namespace option."""
 
 import os
 from pathlib import Path
@@ -14,6 +15,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / 'ros_ws'))
 
+from launcher.names import normalize_namespace, resolve_name  # noqa: E402
 from launcher.suite import format_value, load_suite, parse_assignment  # noqa: E402
 from launcher.supervisor import (describe_returncode, ProcessSpec,  # noqa: E402
                                  Supervisor)
@@ -296,3 +298,134 @@ def test_log_dir_keeps_each_nodes_raw_output(tmp_path):
                                log_dir=tmp_path / 'logs')
     assert (tmp_path / 'logs' / 'talker.log').read_text() == 'one\ntwo\n'
     assert sup.exit_code == 0
+
+
+# -- namespace -------------------------------------------------------------------------------
+
+NAMESPACE_CASES = ['/robot1', '/a/b_2', '/_x', '/', '', 'robot1', '/1robot', '/robot-1',
+                   '/a//b', '/a/', '//', '/a b', '/~', '/{ns}', '/rob\u00f6t', '/' + 'a' * 244,
+                   '/' + 'a' * 245]
+
+
+@pytest.mark.parametrize('text', NAMESPACE_CASES)
+def test_namespace_is_checked_as_rcl_checks_it(text):
+    validate = pytest.importorskip('rclpy.validate_namespace').validate_namespace
+    absolute = text if text.startswith('/') else '/' + text
+    try:
+        validate(absolute)
+        rcl_accepts = True
+    except Exception:
+        rcl_accepts = False
+    if rcl_accepts:
+        assert normalize_namespace(text) == ('' if absolute == '/' else absolute)
+    else:
+        with pytest.raises(ValueError, match=r'invalid namespace .*a ROS namespace '):
+            normalize_namespace(text)
+
+
+def test_namespace_errors_say_what_is_wrong():
+    with pytest.raises(ValueError, match='starts with a digit'):
+        normalize_namespace('/robot1/2nd')
+    with pytest.raises(ValueError, match="only letters, digits, '_' and '/'"):
+        normalize_namespace('/robot-1')
+    with pytest.raises(ValueError, match="must not end with '/'"):
+        normalize_namespace('/robot1/')
+    with pytest.raises(ValueError, match="repeated '/'"):
+        normalize_namespace('/robot1//head')
+
+
+def test_names_resolve_in_the_namespace_but_the_clock_stays():
+    assert resolve_name('joint_states', '/robot1') == '/robot1/joint_states'
+    assert resolve_name('sim_bridge/reset', 'robot1') == '/robot1/sim_bridge/reset'
+    assert resolve_name('/clock', '/robot1') == '/clock'
+    assert resolve_name('joint_states', '') == '/joint_states'
+    with pytest.raises(ValueError):
+        resolve_name('~/private', '/robot1')
+
+
+def test_demo_reads_the_namespaced_recording_under_the_analysis_names():
+    from tools.demo import analysis_topics
+    topics = ['/clock', '/joint_states', '/target/point', '/stereo/left/camera_info']
+    assert analysis_topics('/robot1', topics) == {
+        '/clock': '/clock', '/robot1/joint_states': '/joint_states',
+        '/robot1/target/point': '/target/point',
+        '/robot1/stereo/left/camera_info': '/stereo/left/camera_info'}
+    assert analysis_topics('', topics) == {t: t for t in topics}
+
+
+def _launcher(*args):
+    return subprocess.run([sys.executable, str(REPO / 'ros_ws' / 'launcher'), *args],
+                          capture_output=True, text=True, timeout=30)
+
+
+def test_cli_puts_every_node_in_the_namespace_with_its_parameters(tmp_path):
+    out = _launcher('--namespace', '/robot1', '--log-dir', str(tmp_path), '--list',
+                    '-r', 'gaze_controller:target/point:=target/other')
+    assert out.returncode == 0, out.stderr
+    lines = dict(line.split(': ', 1) for line in out.stdout.splitlines())
+    assert list(lines) == list(load_suite())
+    for name, cmd in lines.items():
+        argv = cmd.split()
+        assert argv[-2:] == ['-r', '__ns:=/robot1'], cmd
+        params = Path(argv[argv.index('--params-file') + 1])
+        assert params.parent == tmp_path / 'params'
+        # the same file, only its node's section keyed for any namespace
+        old = (REPO / 'config' / f'{name}.yaml').read_text(encoding='utf-8').splitlines()
+        new = params.read_text(encoding='utf-8').splitlines()
+        assert len(new) == len(old)
+        assert [(a, b) for a, b in zip(old, new) if a != b] == [(f'{name}:', f'/**/{name}:')]
+    assert 'target/point:=target/other' in lines['gaze_controller']
+
+
+def test_cli_root_namespace_changes_nothing():
+    plain, root = _launcher('--list'), _launcher('--namespace', '/', '--list')
+    assert root.returncode == plain.returncode == 0
+    assert root.stdout == plain.stdout
+    assert '__ns' not in plain.stdout and '/config/sim_bridge.yaml' in plain.stdout
+
+
+def test_cli_refuses_an_invalid_namespace():
+    out = _launcher('--namespace', '/robot 1', '--list')
+    assert out.returncode == 2
+    assert "invalid namespace '/robot 1'" in out.stderr
+    assert "only letters, digits, '_' and '/'" in out.stderr
+    assert out.stdout == ''
+
+
+def test_a_namespaced_node_gets_its_parameter_file(tmp_path):
+    """rcl matches a parameter file's keys against the node's full name: the file as it is
+    misses the node under a namespace, the launcher's copy reaches it."""
+    pytest.importorskip('rclpy')
+    from launcher.suite import params_file_in_namespace
+    from support.rosgraph import new_domain_id
+    original = tmp_path / 'probe_node.yaml'
+    original.write_text('# comment\nprobe_node:\n  ros__parameters:\n    answer: 42\n'
+                        'other_node:\n  ros__parameters:\n    answer: 7\n')
+    copy = params_file_in_namespace(original, 'probe_node', tmp_path / 'params')
+    assert copy == tmp_path / 'params' / 'probe_node.yaml'
+    assert copy.read_text() == original.read_text().replace('\nprobe_node:', '\n/**/probe_node:')
+    script = textwrap.dedent("""
+        import sys, rclpy
+        from rclpy.node import Node
+        rclpy.init(args=sys.argv)
+        node = Node('probe_node')
+        print(node.get_fully_qualified_name(), node.declare_parameter('answer', 0).value)
+        node.destroy_node()
+        rclpy.shutdown()
+    """)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(new_domain_id()),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+
+    def run(path, *ros_args):
+        out = subprocess.run([sys.executable, '-c', script, '--ros-args', '--params-file',
+                              str(path), *ros_args], capture_output=True, text=True, env=env,
+                             timeout=60)
+        assert out.returncode == 0, out.stderr
+        return out.stdout.split()
+
+    assert run(original) == ['/probe_node', '42']
+    assert run(original, '-r', '__ns:=/robot1') == ['/robot1/probe_node', '0']   # missed
+    assert run(copy, '-r', '__ns:=/robot1') == ['/robot1/probe_node', '42']
+    assert run(copy) == ['/probe_node', '42']
+    # a file already keyed for any namespace is used as it is
+    assert params_file_in_namespace(copy, 'probe_node', tmp_path / 'again') == copy

@@ -92,3 +92,32 @@ def test_a_failing_callback_is_reported_by_check_and_call(client):
         client.call('/nobody_serves', Trigger, timeout=5.0)
     assert time.monotonic() - started < 2.0
     client.node.destroy_service(server)
+
+
+def test_a_client_in_a_namespace_sees_the_suite_there_and_the_clock_at_the_root():
+    from rclpy.node import Node
+    from rosgraph_msgs.msg import Clock
+    graph = GraphClient(new_domain_id(), name='graph_ns_test', namespace='robot1')
+    try:
+        assert graph.namespace == '/robot1'
+        assert graph.node.get_namespace() == '/robot1'
+        assert graph.resolve('joint_states') == '/robot1/joint_states'
+        assert graph.resolve('/clock') == '/clock'
+        # a suite node in /robot1: its relative names are the client's relative names
+        suite = Node('talker', namespace='/robot1', context=graph.context)
+        pub = suite.create_publisher(String, 'joint_states', 10)
+        suite.create_service(Trigger, 'sim_bridge/reset',
+                             lambda req, res: setattr(res, 'success', True) or res)
+        clock = suite.create_publisher(Clock, '/clock', 10)
+        graph.executor.add_node(suite)
+        wait_for(lambda: graph.publishers('joint_states') >= 1, 10.0, 'the namespaced topic')
+        assert graph.publishers('/joint_states') == 0
+        assert graph.call('sim_bridge/reset', Trigger, timeout=10.0).success
+        wait_for(lambda: clock.get_subscription_count() >= 1, 10.0, 'the client on /clock')
+        clock.publish(Clock())
+        wait_for(lambda: graph.sim_time is not None, 10.0, 'the clock')
+        assert pub.topic_name == '/robot1/joint_states'
+    finally:
+        graph.close()
+    with pytest.raises(ValueError, match='invalid namespace'):
+        GraphClient(new_domain_id(), namespace='/robot 1')

@@ -1,11 +1,13 @@
 """The ``ros2 launch`` files: one per node plus the whole suite. ``launch`` is not installed
 here, so they are checked as source (they compile and name the right executables, parameter
-files and arguments) rather than run."""
+files and arguments) rather than run; their parameter-file rewrite for namespaces is run with
+stand-ins for the two ``launch`` helpers it uses."""
 
 import ast
 from pathlib import Path
 import py_compile
 import re
+import sys
 
 import pytest
 
@@ -18,6 +20,9 @@ NODES = {  # node -> (package, executable)
     'head_state_publisher': ('head_kinematics', 'head_state_publisher'),
 }
 SUITE = REPO / 'src' / 'sim_bridge' / 'launch' / 'sim_suite.launch.py'
+LAUNCH_FILES = [REPO / 'src' / pkg / 'launch' / f'{node}.launch.py'
+                for node, (pkg, _) in sorted(NODES.items())] + [SUITE]
+sys.path.insert(0, str(REPO / 'ros_ws'))
 
 
 def strings(tree):
@@ -93,3 +98,58 @@ def test_suite_launch_starts_all_five_with_crash_handling(tmp_path):
     (handler,) = calls(tree, 'RegisterEventHandler')
     assert 'UnlessCondition(restart)' in ast.unparse(handler['condition'])
     assert 'Shutdown' in SUITE.read_text() and 'OnProcessExit' in SUITE.read_text()
+
+
+@pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
+def test_every_launch_file_takes_a_namespace(path):
+    """A ``namespace`` argument, empty by default, given to every node it starts."""
+    tree = ast.parse(path.read_text())
+    (declare,) = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+                  and getattr(n.func, 'id', '') == 'DeclareLaunchArgument'
+                  and isinstance(n.args[0], ast.Constant) and n.args[0].value == 'namespace']
+    defaults = {kw.arg: kw.value for kw in declare.keywords}
+    assert ast.literal_eval(defaults['default_value']) == ''
+    (node_call,) = calls(tree, 'Node')
+    assert ast.unparse(node_call['namespace']) == "LaunchConfiguration('namespace')"
+    # the node gets its parameter file through ParamsForAnyNamespace, not as it is
+    assert "LaunchConfiguration('params_file')" not in ast.unparse(node_call['parameters'])
+    (wrap,) = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+               and getattr(n.func, 'id', '') == 'ParamsForAnyNamespace']
+    assert ast.unparse(wrap.args[0]) in ("LaunchConfiguration('params_file')", 'params_file')
+
+
+class _Substitution:
+    def __init__(self):
+        pass
+
+
+def _params_class(path):
+    """The launch file's ``ParamsForAnyNamespace``, run with stand-ins for ``launch``."""
+    tree = ast.parse(path.read_text())
+    (cls,) = [n for n in tree.body if isinstance(n, ast.ClassDef)
+              and n.name == 'ParamsForAnyNamespace']
+    import re as re_module
+    import tempfile
+    scope = {'Substitution': _Substitution, 'Path': Path, 're': re_module,
+             'tempfile': tempfile,
+             'normalize_to_list_of_substitutions': lambda value: [value],
+             'perform_substitutions': lambda context, subs: ''.join(map(str, subs))}
+    exec(compile(ast.Module(body=[cls], type_ignores=[]), str(path), 'exec'), scope)
+    return scope['ParamsForAnyNamespace']
+
+
+@pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
+def test_launch_files_key_the_parameter_file_as_the_launcher_does(path, tmp_path):
+    from launcher.names import params_for_any_namespace
+    cls = _params_class(path)
+    for node in NODES:
+        config = REPO / 'config' / f'{node}.yaml'
+        copy = Path(cls(str(config), node).perform(context=None))
+        assert copy != config
+        assert copy.read_text() == params_for_any_namespace(config.read_text(), node)
+        assert f'/**/{node}:' in copy.read_text()
+        copy.unlink()
+        # a file keyed for any namespace already is passed on as it is
+        keyed = tmp_path / f'{node}.yaml'
+        keyed.write_text(params_for_any_namespace(config.read_text(), node))
+        assert cls(str(keyed), node).perform(context=None) == str(keyed)

@@ -3,13 +3,21 @@
 Everything that knows a number about the robot (the simulator, the kinematics, the drivers)
 reads it through :func:`load_description`, so the simulated robot and the model the controllers
 use cannot drift apart. ``python3 -m head_kinematics.description [out.urdf]`` writes the URDF.
+
+The URDF ends with a ``<ros2_control>`` block (:func:`ros2_control_xml`) for ros2_control's
+controller manager on a real robot: one ``system`` with the eight joints, position commands,
+position states (and velocity states for the wheels). Its hardware plugin is ros2_control's
+mock (``mock_components/GenericSystem``, commands mirrored to states) unless another is chosen
+(``--hardware-plugin``). PyBullet ignores the tag.
 """
 
 from dataclasses import dataclass, field
+import argparse
 import math
 import os
 from pathlib import Path
 import sys
+from xml.sax.saxutils import escape, quoteattr
 
 import numpy as np
 import yaml
@@ -24,6 +32,9 @@ __all__ = [
     'RobotDescription',
     'default_description_path',
     'load_description',
+    'MOCK_HARDWARE',
+    'MOCK_HARDWARE_PARAMS',
+    'ros2_control_xml',
     'urdf_from_description',
 ]
 
@@ -36,6 +47,13 @@ WHEEL_JOINTS = ('left_wheel', 'right_wheel')
 ALL_JOINTS = HEAD_JOINTS + WHEEL_JOINTS
 
 _ENV_VAR = 'ACTIVE_VISION_ROBOT_DESCRIPTION'
+
+#: ros2_control's mock hardware, the default plugin of the ``<ros2_control>`` block.
+MOCK_HARDWARE = 'mock_components/GenericSystem'
+#: Its parameters here: ``calculate_dynamics`` derives the velocity states of the position-
+#: commanded wheels by finite differences (without it they would stay 0 while the wheels turn,
+#: and the wheel trajectory controller would start every new trajectory from rest).
+MOCK_HARDWARE_PARAMS = {'calculate_dynamics': 'true'}
 
 
 @dataclass(frozen=True)
@@ -245,8 +263,63 @@ def _box_link(name, size, xyz, mass, rgba, collide=True):
     return out + '  </link>\n'
 
 
-def urdf_from_description(desc):
-    """The URDF (XML text) of the robot; links and joints follow ``robot.md``'s frame tree."""
+def ros2_control_xml(desc, hardware_plugin=MOCK_HARDWARE, hardware_params=None):
+    """The ``<ros2_control>`` block of the URDF: one ``system`` with the robot's eight joints.
+
+    Parameters
+    ----------
+    desc : RobotDescription
+    hardware_plugin : str
+        The hardware plugin (``pluginlib`` class name) that drives the joints; default
+        ros2_control's mock, which mirrors commands to states.
+    hardware_params : dict, optional
+        ``<param>`` elements of ``<hardware>`` (name -> text). Default: for the mock,
+        :data:`MOCK_HARDWARE_PARAMS`; for any other plugin, none.
+
+    Returns
+    -------
+    str
+        XML text, indented to sit in ``<robot>``. Head joints (steppers): command ``position``
+        with the joint's range as ``min`` / ``max`` (rad), state ``position`` only (open-loop
+        steppers report no velocity). Wheels (continuous joints): command ``position``, states
+        ``position`` (rad) and ``velocity`` (rad/s). Every state starts at 0 (``initial_value``):
+        the home pose, at rest.
+    """
+    if hardware_params is None:
+        hardware_params = MOCK_HARDWARE_PARAMS if hardware_plugin == MOCK_HARDWARE else {}
+    lines = [f'  <ros2_control name={quoteattr(desc.name)} type="system">',
+             '    <hardware>', f'      <plugin>{escape(hardware_plugin)}</plugin>']
+    lines += [f'      <param name={quoteattr(str(k))}>{escape(str(v))}</param>'
+              for k, v in hardware_params.items()]
+    lines.append('    </hardware>')
+
+    def state(interface):
+        return [f'      <state_interface name="{interface}">',
+                '        <param name="initial_value">0.0</param>', '      </state_interface>']
+
+    for name in ALL_JOINTS:
+        lines.append(f'    <joint name="{name}">')
+        if name in desc.joints:
+            j = desc.joints[name]
+            lines += ['      <command_interface name="position">',
+                      f'        <param name="min">{j.lower!r}</param>',
+                      f'        <param name="max">{j.upper!r}</param>',
+                      '      </command_interface>']
+            lines += state('position')
+        else:  # a wheel: continuous, no position limits
+            lines.append('      <command_interface name="position"/>')
+            lines += state('position') + state('velocity')
+        lines.append('    </joint>')
+    lines.append('  </ros2_control>')
+    return '\n'.join(lines) + '\n'
+
+
+def urdf_from_description(desc, hardware_plugin=MOCK_HARDWARE, hardware_params=None):
+    """The URDF (XML text) of the robot; links and joints follow ``robot.md``'s frame tree.
+
+    The ``<ros2_control>`` block (:func:`ros2_control_xml`, with ``hardware_plugin`` and
+    ``hardware_params``) closes it; ``hardware_plugin=None`` leaves the block out.
+    """
     b = desc.base
     r = b.wheel_radius
     lines = [f'<?xml version="1.0"?>\n<!-- Generated from {Path(desc.source).name or "robot.yaml"}'
@@ -327,17 +400,42 @@ def urdf_from_description(desc):
             f'    <child link="{c.frame}"/>\n'
             f'    <origin xyz="{_fmt(c.xyz)}" rpy="{_fmt(c.rpy)}"/>\n'
             '  </joint>\n')
+    if hardware_plugin is not None:
+        lines.append(ros2_control_xml(desc, hardware_plugin, hardware_params))
     lines.append('</robot>\n')
     return ''.join(lines)
 
 
 def main(argv=None):
-    """Write the URDF generated from the default description (or ``argv[1]``) to a file."""
-    argv = sys.argv if argv is None else argv
-    desc = load_description(argv[2] if len(argv) > 2 else None)
-    text = urdf_from_description(desc)
-    if len(argv) > 1:
-        Path(argv[1]).write_text(text, encoding='utf-8')
+    """Write the URDF generated from the default description (or ``DESCRIPTION``) to ``OUT``
+    (standard output without it); ``--hardware-plugin`` and ``--hardware-param`` choose the
+    hardware of the ``<ros2_control>`` block."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    p = argparse.ArgumentParser(prog='python3 -m head_kinematics.description',
+                                description='Generate the URDF from robot.yaml.')
+    p.add_argument('out', nargs='?', metavar='OUT',
+                   help='URDF file to write (default: standard output)')
+    p.add_argument('description', nargs='?', metavar='DESCRIPTION',
+                   help='robot.yaml (default: the installed one)')
+    p.add_argument('--hardware-plugin', default=MOCK_HARDWARE, metavar='PLUGIN',
+                   help=f'hardware plugin of the <ros2_control> block (default {MOCK_HARDWARE})')
+    p.add_argument('--hardware-param', action='append', default=None, metavar='NAME=VALUE',
+                   help='a <param> of the hardware, repeatable (default for the mock: '
+                        + ', '.join(f'{k}={v}' for k, v in MOCK_HARDWARE_PARAMS.items())
+                        + '; none for another plugin)')
+    args = p.parse_args(argv)
+    params = None
+    if args.hardware_param is not None:
+        params = {}
+        for text in args.hardware_param:
+            name, sep, value = text.partition('=')
+            if not sep or not name:
+                p.error(f'--hardware-param {text!r}: expected NAME=VALUE')
+            params[name] = value
+    desc = load_description(args.description)
+    text = urdf_from_description(desc, args.hardware_plugin, params)
+    if args.out:
+        Path(args.out).write_text(text, encoding='utf-8')
     else:
         sys.stdout.write(text)
 
