@@ -11,6 +11,12 @@ gaze_controller:
     base_frame: base_link            # frame of target/point (read only)
     status_rate: 10.0                # [Hz] loss check and status while no target arrives
     search_rate: 30.0                # [Hz] search set-points of the eyes (read only)
+    # The robot's name of each joint in joint_states (as in its URDF), in this order: neck_pan,
+    # neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan, right_eye_tilt, left_wheel,
+    # right_wheel (8 distinct names; read only).
+    # Other joints are ignored (counted in gaze/status).
+    joint_names: [neck_pan, neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan,
+                  right_eye_tilt, left_wheel, right_wheel]
     # Strategy independent.
     target_timeout: 1.0              # [s] no target point: base stops, head holds
     approach_distance: 0.6           # [m] approach stops with the target this far ahead

@@ -12,3 +12,9 @@ head_state_publisher:
     max_stamp_age: 5.0
     # s; joint states stamped further ahead of the node clock are dropped.
     max_stamp_future: 0.5
+    # The robot's name of each joint in joint_states (as in its URDF), in this order: neck_pan,
+    # neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan, right_eye_tilt, left_wheel,
+    # right_wheel (8 distinct names; read only).
+    # Other joints are ignored (logged once per name).
+    joint_names: [neck_pan, neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan,
+                  right_eye_tilt, left_wheel, right_wheel]

@@ -30,3 +30,9 @@ stereo_perception:
     max_stamp_age: 1.0              # [s]
     max_stamp_lead: 0.5             # [s]
     warning_period: 2.0             # [s]
+    # The robot's name of each joint in joint_states (as in its URDF), in this order: neck_pan,
+    # neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan, right_eye_tilt, left_wheel,
+    # right_wheel (8 distinct names; read only).
+    # Other joints are ignored (counted in stereo_perception/status).
+    joint_names: [neck_pan, neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan,
+                  right_eye_tilt, left_wheel, right_wheel]

@@ -147,7 +147,7 @@ def test_bad_input_moves_nothing_and_the_node_keeps_running(feeder, kind):
         names = list(ALL_JOINTS)
         msg = feeder.joint_state(q)
         if kind == 'joints_unknown':
-            msg.name[0] = 'tail'
+            msg.name[0] = 'tail'  # not a joint of this robot: ignored, the message used
         elif kind == 'joints_duplicated':
             msg.name[1] = msg.name[0]
         elif kind == 'joints_short':
@@ -179,7 +179,12 @@ def test_bad_input_moves_nothing_and_the_node_keeps_running(feeder, kind):
         for msg in feeder.head.snapshot()[n:]:
             assert np.allclose(msg.points[0].positions, before, atol=1e-6), kind
     assert feeder.proc.alive()
-    assert 'dropped' in feeder.proc.output()
+    if kind == 'joints_unknown':
+        assert feeder.proc.output().count("ignoring joint 'tail'") == 1
+        wait_for(lambda: 'tail (' in latest_status(feeder).get('unknown_joints', ''), 5.0,
+                 'unknown_joints in gaze/status')
+    else:
+        assert 'dropped' in feeder.proc.output()
 
 
 def test_target_loss_holds_the_head(feeder):

@@ -6,7 +6,12 @@ simulator's renderer; the probe records `target/point`, the pixel topics, the st
 debug image. That node subscribes reliably (``reliable_images``) so that every image the probe
 sends arrives and each case is decided by the node, not by the transport; a second, fresh
 node with the default sensor-data profile shows the missing-camera_info case and that the
-profile works too.
+profile works too; a third is given the robot's joint names (``joint_names``).
+
+The probe publishes joint states either as one message with all joints, or ``split`` as
+ros2_control robots with several joint_state_broadcasters do: the neck, the eyes (4 ms later)
+and the wheels in messages of their own, NaN velocities and efforts, extra joints the suite
+does not know.
 """
 
 import math
@@ -20,7 +25,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
 
-from head_kinematics.description import ALL_JOINTS
+from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS, WHEEL_JOINTS
 from head_kinematics.robot_model import HeadModel
 from head_kinematics.ros_utils import image_from_array, sec_to_stamp, stamp_to_sec
 from head_kinematics.transforms import transform_point
@@ -48,8 +53,9 @@ def left_only_point(q):
 class Rig:
     """The probe's side of the test: publishers, recorders, the renderer, a running clock."""
 
-    def __init__(self, probe, node, debug=True):
+    def __init__(self, probe, node, debug=True, robot_names=ALL_JOINTS):
         self.probe, self.node = probe, node
+        self.robot = dict(zip(ALL_JOINTS, robot_names))  # canonical -> the robot's name
         self.clock = probe.publisher(Clock, 'clock')
         self.joints = probe.publisher(JointState, 'joint_states')
         self.images = {s: probe.publisher(Image, f'stereo/{s}/image_raw') for s in SIDES}
@@ -69,30 +75,54 @@ class Rig:
         self.t = 1000.0
         self.t_joint = 1000.0
 
-    def advance(self, dt=0.05, q=Q, joints=True):
-        """Move time on by ``dt``: clock, and joint states at 100 Hz up to just after it.
+    def advance(self, dt=0.05, q=Q, joints=True, split=False, silent=()):
+        """Move time on by ``dt``: clock, and joint states at 100 Hz up to just after it
+        (``split``: in separate messages, see the module docstring; ``silent``: joints not
+        published).
 
         Like a robot's stream: paced (a burst would overflow the sensor-data queue of depth
         5) and with the clock running along, so that no joint state is ahead of the clock.
         """
         self.t = round(self.t + dt, 6)
         if joints:
-            for s in np.arange(self.t_joint + JOINT_PERIOD, self.t + 1.5 * JOINT_PERIOD,
-                               JOINT_PERIOD):
+            for k, s in enumerate(np.arange(self.t_joint + JOINT_PERIOD,
+                                            self.t + 1.5 * JOINT_PERIOD, JOINT_PERIOD)):
                 self.clock.publish(Clock(clock=sec_to_stamp(min(round(s, 6), self.t))))
-                self.joint_state(round(s, 6), q)
+                if split:
+                    self.split_joint_states(round(s, 6), q, wheels=k % 2 == 0, silent=silent)
+                else:
+                    self.joint_state(round(s, 6), q)
                 time.sleep(0.002)
             self.t_joint = round(self.t + JOINT_PERIOD, 6)
         self.clock.publish(Clock(clock=sec_to_stamp(self.t)))
         return self.t
 
-    def joint_state(self, t, q, names=ALL_JOINTS, positions=None):
-        msg = JointState(name=list(names))
+    def joint_state(self, t, q, names=ALL_JOINTS, positions=None, velocities=None):
+        msg = JointState(name=[self.robot.get(n, n) for n in names])
         msg.header.stamp = sec_to_stamp(t)
         msg.position = (list(positions) if positions is not None
                         else [float(v) for v in q] + [0.0, 0.0])
-        msg.velocity = [0.0] * len(msg.position)
+        msg.velocity = [0.0] * len(msg.position) if velocities is None else list(velocities)
         self.joints.publish(msg)
+
+    def split_joint_states(self, t, q, wheels=True, silent=()):
+        """The neck's broadcaster at ``t`` (with a torso joint), the eyes' at ``t`` + 4 ms
+        (with a caster), the wheels' at ``t``: NaN velocities and efforts (open-loop)."""
+        values = dict(zip(HEAD_JOINTS, (float(v) for v in q)), left_wheel=0.0, right_wheel=0.0)
+        groups = [(t, HEAD_JOINTS[:2], ['torso_lift']), (round(t + 0.004, 6), HEAD_JOINTS[2:],
+                                                        ['caster_wheel'])]
+        if wheels:
+            groups.append((t, WHEEL_JOINTS, []))
+        for stamp, names, extra in groups:
+            names = [n for n in names if n not in silent]
+            if not names:
+                continue
+            msg = JointState(name=[self.robot[n] for n in names] + extra)
+            msg.header.stamp = sec_to_stamp(stamp)
+            msg.position = [values[n] for n in names] + [0.5] * len(extra)
+            msg.velocity = [math.nan] * len(msg.name)
+            msg.effort = [math.nan] * len(msg.name)
+            self.joints.publish(msg)
 
     def camera_info(self, t, k=None):
         for s in SIDES:
@@ -157,14 +187,14 @@ def rig():
         assert 'Traceback' not in out, out
 
 
-def triangulated(rig, q, point, attempts=1):
+def triangulated(rig, q, point, attempts=1, split=False):
     """Publish a good pair (camera_info, joint state, images); return ``(t, point msg)``.
 
     ``attempts`` > 1 retries with a new stamp: after a bad camera_info the good one travels on
-    its own topic and may land after the next images.
+    its own topic and may land after the next images. ``split``: see :meth:`Rig.advance`.
     """
     for attempt in range(attempts):
-        t = rig.advance(q=q)
+        t = rig.advance(q=q, split=split)
         rig.camera_info(t)
         rig.publish_images(t, rig.render(q, point))
         if attempt == attempts - 1:
@@ -297,17 +327,18 @@ def test_future_stamp_is_dropped(rig):
     triangulated(rig, Q, BOTH)
 
 
-@pytest.mark.parametrize('names, positions, why', [
-    (ALL_JOINTS, [math.nan] + [0.3] * 7, 'non-finite position'),
-    (list(ALL_JOINTS[:-1]) + ['mystery_joint'], [0.3] * 8, 'unknown joint names'),
-    (list(ALL_JOINTS[:-1]) + [ALL_JOINTS[0]], [0.3] * 8, 'duplicated joint names'),
-    (ALL_JOINTS, [0.3] * 5, '5 positions for 8 names'),
+@pytest.mark.parametrize('names, positions, velocities, why', [
+    (ALL_JOINTS, [math.nan] + [0.3] * 7, None, 'non-finite position'),
+    (ALL_JOINTS, [0.3] * 8, [0.0] * 3 + [-math.inf] + [0.0] * 4, 'infinite velocity'),
+    (list(ALL_JOINTS[:-1]) + [ALL_JOINTS[0]], [0.3] * 8, None, 'duplicated joint names'),
+    (ALL_JOINTS, [0.3] * 5, None, '5 positions for 8 names'),
 ])
-def test_bad_joint_states_are_dropped_and_do_not_move_the_point(rig, names, positions, why):
+def test_bad_joint_states_are_dropped_and_do_not_move_the_point(rig, names, positions,
+                                                                velocities, why):
     t = rig.advance()
     rig.camera_info(t)
     # Same stamp as a good one, wrong angles: if it were taken it would replace the good sample.
-    rig.joint_state(t, Q, names=names, positions=positions)
+    rig.joint_state(t, Q, names=names, positions=positions, velocities=velocities)
     wait_for(lambda: why in rig.node.output(), 5.0, f'warning {why!r}')
     rig.publish_images(t, rig.render(Q, BOTH))
     rig.wait_outcome(t, 'ok')
@@ -316,6 +347,32 @@ def test_bad_joint_states_are_dropped_and_do_not_move_the_point(rig, names, posi
     got = np.array([msg.point.x, msg.point.y, msg.point.z])
     assert np.linalg.norm(got - BOTH) < 0.01
     assert rig.node.alive()
+
+
+Q2 = Q + np.array([0.02, 0.01, -0.03, 0.01, 0.02, -0.01])
+
+
+def test_split_joint_states_are_interpolated_per_joint_and_unknown_joints_reported(rig):
+    rig.advance(0.1, q=Q2, split=True)   # the last single message had Q: now all at Q2
+    t, msg = triangulated(rig, Q2, BOTH, split=True)
+    got = np.array([msg.point.x, msg.point.y, msg.point.z])
+    assert np.linalg.norm(got - BOTH) < 0.01
+    (status,) = rig.wait_outcome(t, 'ok')
+    assert status['unknown_joints'].startswith('torso_lift (')
+    assert 'caster_wheel (' in status['unknown_joints']
+    for name in ('torso_lift', 'caster_wheel'):
+        assert rig.node.output().count(f"ignoring joint '{name}'") == 1
+
+
+def test_a_head_joint_whose_broadcaster_stopped_makes_the_images_stale(rig):
+    rig.advance(0.05, q=Q2, split=True)
+    t = rig.advance(0.3, q=Q2, split=True, silent=HEAD_JOINTS[:2])  # the neck's stopped
+    rig.camera_info(t)
+    rig.publish_images(t, rig.render(Q2, BOTH))
+    (status, *_) = rig.wait_outcome(t, 'joint_state_stale')
+    assert status['message'].endswith('of neck_pan, neck_tilt'), status['message']
+    assert rig.at(rig.point, t) == []
+    triangulated(rig, Q, BOTH)
 
 
 def test_drop_warnings_name_their_reason(rig):
@@ -356,8 +413,35 @@ def test_fresh_node_drops_images_without_camera_info_then_triangulates_with_defa
         assert node.stop() == 0, node.log_path.read_text()
 
 
+def test_the_robots_joint_names_by_parameter():
+    domain = new_domain_id()
+    names = [f'head_{n}' for n in HEAD_JOINTS] + [f'base_{n}' for n in WHEEL_JOINTS]
+    node = NodeProcess('stereo_perception', 'stereo_perception', domain,
+                       params={'reliable_images': True, 'joint_names': names})
+    probe = Probe(domain, name='stereo_perception_joint_names')
+    rig = None
+    try:
+        rig = Rig(probe, node, debug=False, robot_names=names)
+        t, msg = triangulated(rig, Q2, BOTH, attempts=5, split=True)
+        got = np.array([msg.point.x, msg.point.y, msg.point.z])
+        assert np.linalg.norm(got - BOTH) < 0.01
+        # The suite's own names are some other joints of this robot: ignored, never used.
+        rig.robot = {n: n for n in ALL_JOINTS}
+        t = rig.advance(0.2, q=Q)
+        rig.camera_info(t)
+        rig.publish_images(t, rig.render(Q, BOTH))
+        (status, *_) = rig.wait_outcome(t, 'joint_state_stale')
+        assert "ignoring joint 'neck_pan'" in node.output()
+    finally:
+        if rig is not None:
+            rig.world.close()
+        probe.close()
+        assert node.stop() == 0, node.log_path.read_text()
+
+
 @pytest.mark.parametrize('params, words', [
     ({'joint_offsets': [0.0] * 5}, ['joint_offsets', '6 entries']),
+    ({'joint_names': ['a'] * 8}, ['joint_names', "duplicated names ['a']"]),
     ({'max_reprojection_error': -1.0}, ['max_reprojection_error', '-1.0']),
     ({'detector': 'sonar'}, ['detector', 'sonar']),
 ])

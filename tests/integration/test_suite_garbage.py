@@ -12,7 +12,7 @@ still produces target points and head commands.
 import math
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PointStamped, PoseStamped, Twist
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
@@ -216,10 +216,12 @@ def camera_info(stamp, width=400, height=300, k=None):
     return msg
 
 
-def twist(vx, wz):
-    msg = Twist()
-    msg.linear.x = float(vx)
-    msg.angular.z = float(wz)
+def twist(vx, wz, stamp):
+    msg = TwistStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = 'base_link'
+    msg.twist.linear.x = float(vx)
+    msg.twist.angular.z = float(wz)
     return msg
 
 
@@ -299,8 +301,8 @@ CASES = [
      lambda st, t: pose([1000.0, 0.0, 0.0], st, 'base_link')),
     ('goal_future_stamp', PoseStamped, 'base_driver/goal', 1,
      lambda st, t: pose([0.5, 0.0, 0.0], time_msg(t + 100.0), 'base_link', yaw=0.5)),
-    ('cmd_vel_nan', Twist, 'cmd_vel', 1, lambda st, t: twist(NAN, 0.5)),
-    ('cmd_vel_inf', Twist, 'cmd_vel', 1, lambda st, t: twist(0.5, INF)),
+    ('cmd_vel_nan', TwistStamped, 'cmd_vel', 1, lambda st, t: twist(NAN, 0.5, st)),
+    ('cmd_vel_inf', TwistStamped, 'cmd_vel', 1, lambda st, t: twist(0.5, INF, st)),
 ]
 
 

@@ -13,7 +13,7 @@ from support.rosgraph import CONFIG
 import yaml
 
 NODE_LEVEL = {'use_sim_time', 'mode', 'strategy', 'eye_policy', 'base_frame', 'status_rate',
-              'search_rate'}
+              'search_rate', 'joint_names'}
 
 
 def flat_params():

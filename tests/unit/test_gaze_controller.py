@@ -262,3 +262,78 @@ def test_commands_never_leave_the_joint_ranges():
             assert MODEL.within_limits(out.head)
             q = out.head
     assert set(ALL_JOINTS) >= set(HEAD_JOINTS)
+
+
+# -- joint_states from several broadcasters (ros2_control) ------------------------------------
+
+def head_only(q, velocity=math.nan):
+    return {n: (float(v), velocity) for n, v in zip(HEAD_JOINTS, q)}
+
+
+def test_head_only_and_wheels_only_messages_drive_the_cycle_and_the_odometry():
+    c = GazeController(MODEL, {'mode': 'approach', 'strategy': 'hierarchy',
+                               'actuation_lead': 0.0})
+    rate = 0.5  # rad/s to the left, in place
+    wl = -rate * D / (2 * R)
+    for k in range(40):  # the head at 100 Hz, the wheels at 50 Hz, 3 ms later
+        t = 1.0 + 0.01 * k
+        assert c.on_joint_state(t, head_only(np.zeros(6))) is None
+        if k % 2 == 0:
+            tw = t + 0.003
+            assert c.on_joint_state(tw, {'left_wheel': (wl * (tw - 1.0), math.nan),
+                                         'right_wheel': (-wl * (tw - 1.0), math.nan)}) is None
+    # The odometry starts at the first wheel reading (1.003 s).
+    assert c.odometry.pose[2] == pytest.approx(rate * (1.383 - 1.003), abs=1e-9)
+    assert c.odometry.twist[1] == pytest.approx(rate, abs=1e-6)  # wheel rates estimated
+    out = c.on_target(1.39, AHEAD, 1.4)
+    assert isinstance(out, CycleOutput) and out.goal is not None
+    assert c.base_status(1.4)['joints_missing'] == 'none'
+
+
+def test_wheels_in_separate_messages_are_paired_for_the_odometry():
+    c = controller()
+    speed = 2.0  # rad/s both wheels: straight ahead
+    for k in range(30):
+        t = 1.2 + 0.02 * k
+        c.on_joint_state(t, {'left_wheel': (speed * (t - 1.2), math.nan)})
+        c.on_joint_state(t + 0.005, {'right_wheel': (speed * (t + 0.005 - 1.2), math.nan)})
+    # Paired at each right-wheel reading, the left one interpolated there: no turn at all.
+    assert c.odometry.pose[2] == pytest.approx(0.0, abs=1e-12)
+    assert c.odometry.pose[0] == pytest.approx(R * speed * (1.2 + 0.02 * 29 - 1.2), abs=1e-9)
+    # A wheel whose readings are too far apart to pair: reported, the odometry waits.
+    c.on_joint_state(2.0, {'left_wheel': (1.6, math.nan)})
+    assert 'no odometry: left_wheel' in c.on_joint_state(1.9, {'right_wheel': (1.4, math.nan)})
+
+
+def test_nan_head_velocities_are_estimated_from_the_stepper_positions():
+    c = GazeController(MODEL, {'mode': 'track'})
+    step = MODEL.description.joint('neck_pan').step
+    speed = 0.4  # rad/s, neck pan only; the other joints still
+    for k in range(30):
+        t = 1.0 + k / 120.0
+        q = np.zeros(6)
+        q[0] = step * math.floor(speed * (t - 1.0) / step)
+        c.on_joint_state(t, head_only(q))
+    assert c.head_velocity is not None
+    assert c.head_velocity[0] == pytest.approx(speed, abs=0.03)
+    assert c.head_velocity[1:] == (0.0,) * 5
+
+
+def test_a_head_joint_not_heard_for_max_stamp_age_stops_the_cycles_and_is_reported():
+    c = controller(max_stamp_age=0.5)
+    for k in range(60):  # the eyes' broadcaster goes on, the neck's stopped at 1.1 s
+        t = 1.1 + 0.01 * k
+        c.on_joint_state(t, {n: (0.0, math.nan) for n in HEAD_JOINTS[2:]})
+    result = c.on_target(1.69, POINT, 1.7)
+    assert result[0] is None
+    assert 'neck_pan (not heard for 0.6' in result[1] and 'neck_tilt' in result[1]
+    assert c.base_status(1.7)['joints_missing'].startswith('neck_pan (not heard for 0.6')
+    c.on_joint_state(1.7, {n: (0.0, math.nan) for n in HEAD_JOINTS[:2]})
+    assert isinstance(c.on_target(1.7, POINT, 1.71), CycleOutput)
+
+
+def test_a_fresh_controller_with_part_of_the_head_reports_the_joints_never_heard():
+    c = GazeController(MODEL, {'mode': 'track'})
+    c.on_joint_state(1.0, {n: (0.0, math.nan) for n in HEAD_JOINTS[2:]})
+    result = c.on_target(1.0, POINT, 1.0)
+    assert result[0] is None and 'neck_pan (never heard), neck_tilt (never heard)' in result[1]

@@ -1,5 +1,7 @@
 """JointBuffer: joint angles at a stamp, interpolated, with explicit too-old / too-new reasons."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -119,7 +121,7 @@ def test_mapping_input_picks_the_buffer_joints_in_order():
 
 
 @pytest.mark.parametrize('positions, match', [
-    ({'a': 0.0}, 'missing joints'),
+    ({'c': 0.0}, 'none of the joints'),
     ([0.0], 'expected 2 positions'),
     ([0.0, float('nan')], 'non-finite position'),
 ])
@@ -144,3 +146,63 @@ def test_bad_samples_are_refused_and_leave_the_buffer_unchanged(positions, match
 def test_bad_construction_is_refused(kwargs, match):
     with pytest.raises(ValueError, match=match):
         JointBuffer(**kwargs)
+
+
+# -- samples carrying a subset of the joints (several joint_state_broadcasters) ----------------
+
+
+def test_joints_from_separate_broadcasters_are_each_interpolated_at_their_own_stamps():
+    # The neck at 100 Hz on the hundredths, the eyes at 120 Hz from 10.004 s: a sweep of each
+    # is recovered exactly at any stamp both cover, though no sample holds both.
+    rate_neck, rate_eyes = 0.5, 2.0
+    buf = JointBuffer(HEAD_JOINTS, duration=1.0)
+    for k in range(30):
+        t = 10.0 + 0.01 * k
+        buf.add(t, {'neck_pan': rate_neck * (t - 10.0), 'neck_tilt': -0.1})
+    for k in range(36):
+        t = 10.004 + k / 120.0
+        buf.add(t, {n: (rate_eyes * (t - 10.0), math.nan) for n in HEAD_JOINTS[2:]})
+    assert buf.newest == pytest.approx(10.29)         # the neck's newest: the eyes go further
+    assert buf.oldest == pytest.approx(10.004)        # the eyes' oldest: the neck starts earlier
+    for t in np.linspace(10.004, 10.29, 23):
+        got = buf.lookup(t)
+        assert got.ok, got.message
+        np.testing.assert_allclose(got.positions, [rate_neck * (t - 10.0), -0.1] +
+                                   [rate_eyes * (t - 10.0)] * 4, atol=1e-12)
+        assert got.gap <= 0.01 + 1e-12
+
+
+def test_lookups_fail_with_the_reason_of_the_joints_that_fail_and_name_them():
+    buf = JointBuffer(HEAD_JOINTS, max_extrapolation=0.0, max_gap=0.15)
+    assert buf.lookup(1.0).reason == EMPTY
+    buf.add(1.0, {n: 0.0 for n in HEAD_JOINTS[2:]})  # eyes only: the neck never heard
+    got = buf.lookup(1.0)
+    assert got.reason == EMPTY and 'neck_pan, neck_tilt' in got.message
+    assert buf.newest is None and buf.latest() is None
+    buf.add(1.0, {'neck_pan': 0.1, 'neck_tilt': 0.2})
+    buf.add(1.1, {n: 0.0 for n in HEAD_JOINTS[2:]})
+    buf.add(1.2, {n: 0.0 for n in HEAD_JOINTS[2:]})
+    buf.add(1.2, {'neck_pan': 0.1, 'neck_tilt': 0.2})  # the neck's samples 0.2 s apart
+    gap = buf.lookup(1.05)
+    assert gap.reason == GAP and 'of neck_pan, neck_tilt between 1.000 s and 1.200 s' in \
+        gap.message and gap.gap == pytest.approx(0.2)
+    buf.add(1.3, {n: 0.0 for n in HEAD_JOINTS[2:]})   # the eyes go on, the neck stops
+    new = buf.lookup(1.25)
+    assert new.reason == TOO_NEW and '0.050 s newer' in new.message
+    assert new.message.endswith('of neck_pan, neck_tilt')
+    stamp, q = buf.latest()
+    assert stamp == 1.2 and list(q) == [0.1, 0.2, 0.0, 0.0, 0.0, 0.0]
+    old = buf.lookup(0.9)
+    assert old.reason == TOO_OLD and 'of every joint' in old.message
+
+
+def test_a_joint_not_sampled_for_long_keeps_its_last_sample_as_the_others_move_on():
+    buf = JointBuffer(('a', 'b'), duration=0.5, max_extrapolation=0.0)
+    buf.add(1.0, {'a': 1.0, 'b': 2.0})
+    for k in range(1, 200):
+        buf.add(1.0 + 0.01 * k, {'a': 1.0})
+    assert buf.newest_of('b') == 1.0 and buf.newest_of('a') == pytest.approx(2.99)
+    got = buf.lookup(2.5)
+    assert got.reason == TOO_NEW and got.message.endswith('of b')
+    assert buf.lookup(1.0).reason == TOO_OLD  # a's history is trimmed, b's last one kept
+    assert list(buf.latest()[1]) == [1.0, 2.0]

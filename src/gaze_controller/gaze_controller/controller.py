@@ -38,6 +38,7 @@ import numpy as np
 
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS, WHEEL_JOINTS
 from head_kinematics.joint_buffer import JointBuffer
+from head_kinematics.joint_states import JointTracker, PAIR_MAX_GAP
 from head_kinematics.stamps import stamp_problem
 
 from .geometry import HeadGeometry
@@ -449,7 +450,10 @@ class GazeController:
         self.strategy_name = str(self.params.get('strategy', 'hierarchy'))
         self.strategy = make_strategy(self.strategy_name, model, self.params)
         self.strategy.check_mode(self.mode)
-        self.joints = JointBuffer(ALL_JOINTS, duration=3.0, max_extrapolation=0.1)
+        self.joints = JointBuffer(HEAD_JOINTS, duration=3.0, max_extrapolation=0.1)
+        #: Each joint's newest readings (velocities estimated where not reported; the wheels
+        #: paired at one instant for the odometry).
+        self.tracker = JointTracker(ALL_JOINTS)
         self.odometry = BaseOdometry(base.wheel_radius, base.wheel_separation,
                                      max_wheel_step=2.0 * base.wheel_max_velocity * 0.5)
         self.predictor = TargetPredictor(self.cfg.velocity_window, self.cfg.velocity_deadband,
@@ -478,9 +482,26 @@ class GazeController:
     # -- configuration -----------------------------------------------------------------------
 
     def measured_head(self):
-        """Newest measured head joints (6,) (rad), or None before the first joint state."""
+        """Newest measured head joints (6,) (rad), each joint's newest reading, or None while
+        a head joint was never heard."""
         latest = self.joints.latest()
         return None if latest is None else latest[1][:6].copy()
+
+    def joints_missing(self, now, names=ALL_JOINTS):
+        """``{name: why}`` of the joints among ``names`` never heard or not heard for
+        ``max_stamp_age`` (s) at node time ``now`` (s)."""
+        return self.tracker.missing(now, names, timeout=self.cfg.max_stamp_age)
+
+    def _head_problem(self, now):
+        """Why the measured head cannot be used at ``now`` (a head joint missing), or None."""
+        missing = self.joints_missing(now, HEAD_JOINTS)
+        if not missing:
+            return None
+        if self.joints.latest() is None and len(missing) == len(HEAD_JOINTS) and all(
+                why == 'never heard' for why in missing.values()):
+            return 'no joint_states yet'
+        return 'joint_states: head joints missing: ' + ', '.join(
+            f'{name} ({why})' for name, why in missing.items())
 
     def set_mode(self, mode, now):
         """Switch mode; leaving for ``idle`` stops the base and holds the head."""
@@ -518,29 +539,55 @@ class GazeController:
     # -- inputs ------------------------------------------------------------------------------
 
     def on_joint_state(self, stamp, joints):
-        """A joint reading ``{name: (position, velocity)}`` at ``stamp`` (s); all 8 joints.
+        """A joint reading ``{name: (position, velocity)}`` at ``stamp`` (s) of some or all of
+        the 8 joints (one broadcaster's message: the head only, the wheels only, ...); NaN
+        velocity: not reported. Other names are ignored.
 
-        A head joint that moved further than its max speed allows (a simulator reset, a
-        re-homed driver) restarts the strategy from the new pose and forgets the history.
+        Each joint keeps its newest reading. The head's velocities (for the strategies) are
+        the reported ones, else estimated from each joint's positions
+        (:class:`~head_kinematics.joint_states.JointTracker`). The odometry takes both wheels
+        at one instant: from one message, or from separate ones with one wheel interpolated
+        at the other's stamp (readings at most ``PAIR_MAX_GAP`` apart). A head joint that moved
+        further than its max speed allows (a simulator reset, a re-homed driver) restarts the
+        strategy from the new pose and forgets the history.
+
+        Returns None, or why the wheels could not be put at one instant (their readings too
+        far apart: a warning).
         """
-        latest = self.joints.latest()
-        if latest is not None:
-            t_prev, q_prev = latest
-            gap = max(stamp - t_prev, 0.0)
-            q = np.array([joints[n][0] for n in HEAD_JOINTS])
-            if np.any(np.abs(q - q_prev[:6]) > self.model.max_velocity * gap * 1.5 + 0.02):
+        head = [n for n in HEAD_JOINTS if n in joints]
+        for name in head:
+            previous = self.tracker.reading(name)
+            if previous is None:
+                continue
+            gap = max(stamp - previous.stamp, 0.0)
+            limit = self.model.max_velocity[HEAD_JOINTS.index(name)] * gap * 1.5 + 0.02
+            if abs(joints[name][0] - previous.position) > limit:
                 self.joints.clear()
+                self.tracker.clear()
                 self.odometry.reset()
                 self.predictor.reset()
                 self._needs_reset = True
                 self._search = None      # restart the sweep from the new pose
                 self._neck_hold = None
                 self._restart_stamp = stamp
-        self.joints.add(stamp, joints)
-        vel = np.array([joints[n][1] for n in HEAD_JOINTS])
-        self.head_velocity = tuple(float(v) for v in vel) if np.all(np.isfinite(vel)) else None
-        (wl, vl), (wr, vr) = joints[WHEEL_JOINTS[0]], joints[WHEEL_JOINTS[1]]
-        self.odometry.update(stamp, wl, wr, vl, vr)
+                break
+        if head:
+            self.joints.add(stamp, {n: joints[n] for n in head})
+        self.tracker.update(stamp, {n: joints[n] for n in ALL_JOINTS if n in joints})
+        if head:
+            vel = self.tracker.velocities(HEAD_JOINTS)
+            self.head_velocity = (tuple(float(v) for v in vel) if np.all(np.isfinite(vel))
+                                  else None)
+        if not any(n in joints for n in WHEEL_JOINTS):
+            return None
+        sample = self.tracker.sample(WHEEL_JOINTS, PAIR_MAX_GAP)
+        if not sample.ok:
+            # A wheel never heard, or whose first readings are still to come, is no fault
+            # (``joints_missing`` in the status tells the first).
+            return f'no odometry: {sample.reason}' if sample.cause == sample.GAP else None
+        (wl, wr), (vl, vr) = sample.positions, sample.velocities
+        self.odometry.update(sample.stamp, float(wl), float(wr), float(vl), float(vr))
+        return None
 
     def stamp_problem(self, stamp, now):
         """Why a stamp (s) is unusable at node time ``now`` (s), or None."""
@@ -557,9 +604,10 @@ class GazeController:
         problem = self.stamp_problem(stamp, now)
         if problem:
             return None, problem
+        problem = self._head_problem(now)
+        if problem:
+            return None, problem
         q = self.measured_head()
-        if q is None:
-            return None, 'no joint_states yet'
         if self._restart_stamp is not None and stamp < self._restart_stamp:
             # Its base_link and head pose no longer exist (a simulator reset, a re-homed head).
             return None, 'seen before the head was re-homed'
@@ -604,9 +652,9 @@ class GazeController:
             return None
         if self.last_cycle_time is not None and now - self.last_cycle_time < gap:
             return None
-        q = self.measured_head()
-        if q is None:
+        if self._head_problem(now):
             return None
+        q = self.measured_head()
         stamp = self.odometry.stamp
         pose = self.odometry.pose_at(stamp)
         point_base = to_frame(pose, self.predictor.predict(stamp))
@@ -847,11 +895,15 @@ class GazeController:
         return math.inf if self.last_point_stamp is None else now - self.last_point_stamp
 
     def base_status(self, now):
-        """Status values that do not need a target: mode, strategy, level, target age."""
+        """Status values that do not need a target: mode, strategy, level, target age, the
+        joints missing (never heard or not heard for ``max_stamp_age``; "none")."""
+        missing = self.joints_missing(now)
         return {'mode': self.mode, 'strategy': self.strategy_name,
                 'eye_policy': str(self.params.get('eye_policy', 'symmetric')),
                 'level': self.level, 'target_age': self.target_age(now),
-                'target_lost': float(self.lost), 'searching': float(self._search is not None)}
+                'target_lost': float(self.lost), 'searching': float(self._search is not None),
+                'joints_missing': ', '.join(f'{n} ({why})' for n, why in missing.items())
+                or 'none'}
 
     def _status(self, now, point_base, q, cmd=None):
         """Errors of the target as the cameras see it now (model), and the command's state."""

@@ -5,15 +5,23 @@ from, ``stereo/left/pose`` and ``stereo/right/pose`` (geometry_msgs/PoseStamped,
 frame in ``frame_id``) and ``gaze/fixation_point`` (geometry_msgs/PointStamped, where the optical
 axes meet). No fixation point is published for parallel, diverging, too distant or clearly skew
 axes; the reason goes to the debug log. All geometry is in :mod:`head_kinematics.robot_model`.
+
+``joint_states`` may come from several publishers, each with some of the joints (the neck and
+the eyes on different broadcasters): every message that carries a head joint is answered,
+stamped like it, with that message's joints and every other head joint's newest reading (held,
+not extrapolated). A head joint never heard, or whose newest reading is older than
+``max_stamp_age``, is missing: nothing is published until it comes (warned). Joints other than
+the eight of ``joint_names`` are ignored (logged once per name); NaN velocities are ignored.
 """
 
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
-from .description import ALL_JOINTS
-from .robot_model import HeadModel, head_joints_from_mapping
-from .ros_utils import (declare_parameter, JOINT_STATES_SUB_QOS, parse_joint_state,
+from .description import HEAD_JOINTS
+from .joint_states import JointTracker
+from .robot_model import HeadModel
+from .ros_utils import (declare_joint_names, declare_parameter, JOINT_STATES_SUB_QOS,
                         point_stamped, pose_stamped_from_transform, run_node, SENSOR_PUB_QOS,
                         stamp_problem, stamp_to_sec)
 
@@ -45,6 +53,8 @@ class HeadStatePublisher(Node):
             'joint states stamped further ahead of the node clock are dropped', unit='s',
             min_value=0.0, max_value=3600.0)
         self.max_past = self.max_age if self.max_age > 0.0 else float('inf')
+        self.joint_reader = declare_joint_names(self)
+        self.joints = JointTracker(HEAD_JOINTS, timeout=self.max_past)
         self.model = HeadModel()
         self.pub_left = self.create_publisher(PoseStamped, 'stereo/left/pose', SENSOR_PUB_QOS)
         self.pub_right = self.create_publisher(PoseStamped, 'stereo/right/pose',
@@ -62,10 +72,12 @@ class HeadStatePublisher(Node):
     def on_joint_state(self, msg):
         """Publish both camera poses and, when the axes meet, the fixation point."""
         try:
-            q = head_joints_from_mapping(parse_joint_state(msg, known_names=ALL_JOINTS))
+            readings = self.joint_reader.parse_message(msg)
         except ValueError as exc:
             self._drop(str(exc))
             return
+        if not any(name in readings for name in HEAD_JOINTS):
+            return  # the wheels' or another robot part's message: nothing for the head
         stamp = stamp_to_sec(msg.header.stamp)
         now = self.get_clock().now().nanoseconds * 1e-9
         if now > 0.0:
@@ -75,6 +87,16 @@ class HeadStatePublisher(Node):
         if problem:
             self._drop(problem)
             return
+        self.joints.update(stamp, readings)
+        missing = self.joints.missing(stamp if now <= 0.0 else max(now, stamp))
+        if missing:
+            self._drop('head joints missing: ' + ', '.join(
+                f'{name} ({why})' for name, why in missing.items()))
+            return
+        # The message's own joints as it says (even if another message was newer), the others'
+        # newest readings.
+        q = [readings.positions.get(name, held)
+             for name, held in zip(HEAD_JOINTS, self.joints.positions())]
         state = self.model.gaze_state(q, max_distance=self.max_distance, max_gap=self.max_gap)
         for pub, camera2base in zip((self.pub_left, self.pub_right), state.camera_poses):
             pub.publish(pose_stamped_from_transform(camera2base, msg.header.stamp,

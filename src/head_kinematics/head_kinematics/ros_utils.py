@@ -19,6 +19,8 @@ from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, Reliab
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Image
 
+from .description import ALL_JOINTS
+from .joint_states import check_joint_names, JointStateReader
 from .stamps import stamp_problem  # noqa: F401  (re-exported: the nodes' stamp check)
 
 __all__ = [
@@ -33,6 +35,8 @@ __all__ = [
     'image_from_array',
     'array_from_image',
     'parse_joint_state',
+    'JOINT_NAMES_PARAMETER',
+    'declare_joint_names',
     'parse_trajectory_point',
     'parse_trajectory_setpoint',
     'stamp_problem',
@@ -203,7 +207,9 @@ def parse_joint_state(msg, known_names=None, require_velocity=False):
 
     Rejects duplicated names, position/velocity arrays whose length differs from the names,
     NaN or infinite values, and (if ``known_names`` is given) names outside it. Velocity is NaN
-    where the message carries none.
+    where the message carries none. Strict: for ``joint_states`` as a ros2_control robot
+    publishes it (NaN interfaces, subsets, extra joints, the robot's names) the nodes use
+    :func:`declare_joint_names` and :mod:`head_kinematics.joint_states` instead.
     """
     names = list(msg.name)
     if not names:
@@ -228,6 +234,38 @@ def parse_joint_state(msg, known_names=None, require_velocity=False):
     if len(msg.velocity) and not np.all(np.isfinite(vel)):
         raise ValueError('non-finite velocity')
     return {n: (float(p), float(v)) for n, p, v in zip(names, pos, vel)}
+
+
+#: The parameter of every ``joint_states`` consumer naming the robot's joints.
+JOINT_NAMES_PARAMETER = 'joint_names'
+
+
+def declare_joint_names(node, on_new_unknown=None):
+    """Declare the read-only ``joint_names`` parameter; return a
+    :class:`~head_kinematics.joint_states.JointStateReader` for those names.
+
+    ``joint_names`` gives the robot's name (as in its URDF and ``joint_states``) of each of the
+    suite's joints, in the order of :data:`~head_kinematics.description.ALL_JOINTS`; the default
+    is those names. Eight distinct non-empty names, else :class:`ParameterValueError`. Joints
+    of ``joint_states`` not named there are ignored: ``on_new_unknown(name)`` (default: an info
+    line in the node's log) is called the first time each appears.
+    """
+    names = declare_parameter(
+        node, JOINT_NAMES_PARAMETER, list(ALL_JOINTS),
+        "the robot's name of each joint in joint_states, in the order "
+        f'{", ".join(ALL_JOINTS)}; other joints are ignored', read_only=True)
+    try:
+        check_joint_names(names)
+    except ValueError as exc:
+        raise ParameterValueError(
+            f'parameter {JOINT_NAMES_PARAMETER!r}: value {list(names)!r} refused: {exc}'
+        ) from None
+    if on_new_unknown is None:
+        logger = node.get_logger()
+
+        def on_new_unknown(name):
+            logger.info(f'joint_states: ignoring joint {name!r} (not in joint_names)')
+    return JointStateReader(names, on_new_unknown=on_new_unknown)
 
 
 def parse_trajectory_point(msg, known_names):

@@ -4,7 +4,9 @@ Pure Python (numpy, OpenCV), no rclpy: the node feeds it decoded messages and pu
 comes out. The flow:
 
 1. :meth:`StereoPerception.add_joint_state` stores head joint angles in a
-   :class:`~head_kinematics.joint_buffer.JointBuffer`.
+   :class:`~head_kinematics.joint_buffer.JointBuffer`; a joint state may carry some of the
+   head joints only (the neck and the eyes from different broadcasters): each joint is
+   interpolated between its own samples.
 2. :meth:`StereoPerception.add_image` checks one image against its camera's intrinsics
    (:meth:`StereoPerception.image_problem` first, on the message's size and encoding), runs the
    detector at once (so a camera's pixel is known even when the other camera's image never
@@ -260,14 +262,16 @@ class StereoPerception:
 
     def add_joint_state(self, stamp, joints):
         """Store head joints at ``stamp`` (s) from ``{name: position}`` or ``{name: (position,
-        velocity)}`` (rad, rad/s); return the waiting pairs it completes (StereoOutcome list).
+        velocity)}`` (rad, rad/s), all six head joints or some of them; return the waiting
+        pairs it completes (StereoOutcome list): those every head joint now reaches.
 
-        Raises ``ValueError`` when a head joint is missing or a value is not finite.
+        Raises ``ValueError`` when none of the head joints is given or a value is not finite.
         """
         self.buffer.add(stamp, joints)
+        newest = self.buffer.newest
         done, still = [], deque()
         for stamp_w, left, right in self._waiting:
-            if stamp_w <= self.buffer.newest:
+            if newest is not None and stamp_w <= newest:
                 done.append(self._triangulate(stamp_w, left, right))
             else:
                 still.append((stamp_w, left, right))
@@ -308,10 +312,12 @@ class StereoPerception:
                 continue
             newest = self.buffer.newest
             lag = 'none received' if newest is None else f'newest {stamp_w - newest:.3f} s older'
+            late = [n for n in self.buffer.names
+                    if self.buffer.newest_of(n) is None or self.buffer.newest_of(n) < stamp_w]
             out.append(self._outcome(stamp_w, left, right, reason=JOINT_STATE_STALE,
-                                     message=f'no joint state after the images of '
-                                     f'{stamp_w:.3f} s arrived within {self.max_joint_lag:.3f} '
-                                     f's ({lag})'))
+                                     message=f'no joint state of {", ".join(late)} after the '
+                                     f'images of {stamp_w:.3f} s arrived within '
+                                     f'{self.max_joint_lag:.3f} s ({lag})'))
         self._waiting = still
         return out
 
@@ -345,10 +351,11 @@ class StereoPerception:
                 return None
             return self._outcome(stamp, left, right, reason=JOINT_STATE_STALE,
                                  message=f'images {lag:.3f} s newer than the last joint state '
-                                 f'(at most {self.max_joint_lag:.3f} s allowed)')
+                                 f'(at most {self.max_joint_lag:.3f} s allowed): '
+                                 f'{lookup.message}')
         if lookup.reason == EMPTY:
             return self._outcome(stamp, left, right, reason=NO_JOINT_STATE,
-                                 message='no joint state received yet')
+                                 message=lookup.message)
         if lookup.reason == TOO_OLD:
             return self._outcome(stamp, left, right, reason=IMAGE_TOO_OLD,
                                  message=f'images older than the joint buffer: '

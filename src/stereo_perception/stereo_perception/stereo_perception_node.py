@@ -18,7 +18,14 @@ stereo pair and one per dropped image. Its values: ``outcome`` (``ok`` or the dr
 ``behind_camera``, ``reprojection_error``, ``degenerate``, ``no_camera_info``,
 ``size_mismatch``, ``encoding``, ``bad_image``, ``bad_stamp``) and, when a triangulation was
 tried, ``reprojection_error_left`` / ``_right`` (px), ``depth_left`` / ``_right`` (m) and
-``joint_sample_gap`` (s between the joint states interpolated).
+``joint_sample_gap`` (s between the joint states interpolated). Once ``joint_states`` carried
+joints other than the eight of ``joint_names``, ``unknown_joints`` lists them with the number
+of messages each came in.
+
+``joint_states`` may come from several publishers, each with some of the joints: each head
+joint is interpolated between its own readings (``max_joint_lag``, ``max_joint_gap`` apply per
+joint, and a drop names the joints concerned). Velocities are not used (NaN is fine); joints not
+in ``joint_names`` are ignored (logged once per name).
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -26,12 +33,13 @@ from geometry_msgs.msg import PointStamped
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image, JointState
 
-from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
+from head_kinematics.description import HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
-from head_kinematics.ros_utils import (array_from_image, COMMAND_QOS, declare_parameter,
-                                       image_from_array, JOINT_STATES_SUB_QOS, parse_joint_state,
-                                       ParameterValueError, run_node, SENSOR_PUB_QOS,
-                                       SENSOR_SUB_QOS, sec_to_stamp, stamp_problem, stamp_to_sec)
+from head_kinematics.ros_utils import (array_from_image, COMMAND_QOS, declare_joint_names,
+                                       declare_parameter, image_from_array,
+                                       JOINT_STATES_SUB_QOS, ParameterValueError, run_node,
+                                       SENSOR_PUB_QOS, SENSOR_SUB_QOS, sec_to_stamp,
+                                       stamp_problem, stamp_to_sec)
 
 from .detectors import DETECTORS, make_detector
 from .pipeline import (annotate, LEFT_ONLY, NOT_SEEN, OUTPUT_FRAMES, RIGHT_ONLY, SIDES,
@@ -161,6 +169,7 @@ class StereoPerceptionNode(Node):
                                 max_value=60.0)
         p['warning_period'] = d('warning_period', 2.0, 'Throttle period of the warning of each '
                                 'drop reason', unit='s', min_value=0.0, max_value=600.0)
+        self._joint_reader = declare_joint_names(self)
         return p
 
     # -- helpers -----------------------------------------------------------------------------
@@ -193,11 +202,11 @@ class StereoPerceptionNode(Node):
 
     def _on_joint_state(self, msg):
         try:
-            joints = parse_joint_state(msg, known_names=ALL_JOINTS)
+            joints = self._joint_reader.parse_message(msg).pairs(HEAD_JOINTS)
         except ValueError as exc:
             self._warn('bad_joint_state', f'joint_states: {exc}')
             return
-        if not any(name in joints for name in HEAD_JOINTS):
+        if not joints:
             return  # a wheels-only message: nothing for the cameras
         stamp = stamp_to_sec(msg.header.stamp)
         problem = self._stamp_problem(stamp)
@@ -273,6 +282,9 @@ class StereoPerceptionNode(Node):
                                   hardware_id='stereo')
         status.values = [KeyValue(key='outcome', value=reason)] + [
             KeyValue(key=k, value=v) for k, v in values]
+        if self._joint_reader.unknown:
+            status.values.append(KeyValue(key='unknown_joints',
+                                          value=self._joint_reader.unknown.summary()))
         array = DiagnosticArray(status=[status])
         array.header.stamp = stamp
         self._status_pub.publish(array)
