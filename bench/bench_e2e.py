@@ -2,12 +2,15 @@
 
 Measured over a window of wall time while the target orbits:
 
-* latency from the images' stamp to the head command: the gaze controller stamps each
-  ``head_controller/joint_trajectory`` with its target point's stamp, which is the images'
-  stamp, so every command is matched to its stereo pair. Two figures: wall time from the pair's
-  arrival here to the command's arrival here (the pipeline's own delay: perception, controller,
-  two DDS hops), and sim time from the stamp to the clock when the command arrived (what the
-  robot sees, including the render and its transport);
+* latency from the images' stamp to the head command: the gaze controller publishes each head
+  command together with ``gaze/desired_pose``, stamped with its target point's stamp, which is
+  the images' stamp, so every command is matched to its stereo pair. Two figures: wall time
+  from the pair's arrival here to the desired pose's arrival here (the pipeline's own delay:
+  perception, controller, two DDS hops), and sim time from the stamp to the clock when it
+  arrived (what the robot sees, including the render and its transport);
+* how much of a command's time is left when it arrives: a trajectory ends at its stamp (its
+  arrival, for a zero stamp) plus its last point's ``time_from_start``; a joint_trajectory_
+  controller rejects one that ends in the past. Per head and wheel command, ms, with its p1;
 * rates (per wall second and per simulated second) of stereo pairs, ``target/point``, head
   commands, base goals, wheel set-points and joint states;
 * the sim's real-time factor (sim clock over wall clock);
@@ -68,7 +71,8 @@ class _Taps:
         self._stamp = header_stamp_ns
         self.lock = threading.Lock()
         self.events = {k: [] for k in ('left', 'right', 'point', 'head', 'goal', 'wheel',
-                                       'joints')}
+                                       'joints', 'desired')}
+        self.time_left = {'head': [], 'wheel': []}   # s left of each command on arrival
         self.clock_at = []          # (monotonic, sim s) of each event, for sim-time latency
         self.client = client
         self.recording = False
@@ -79,7 +83,8 @@ class _Taps:
                   'head': (JointTrajectory, '/head_controller/joint_trajectory'),
                   'goal': (PoseStamped, '/base_driver/goal'),
                   'wheel': (JointTrajectory, '/wheel_controller/joint_trajectory'),
-                  'joints': (JointState, '/joint_states')}
+                  'joints': (JointState, '/joint_states'),
+                  'desired': (JointState, '/gaze/desired_pose')}
         self.subs = [client.node.create_subscription(
             cls, name, self._callback(key), qos, raw=True)
             for key, (cls, name) in topics.items()]
@@ -92,7 +97,19 @@ class _Taps:
             sim = self.client.sim_time
             with self.lock:
                 self.events[key].append((now, self._stamp(data) * 1e-9, sim))
+            if key in self.time_left and sim is not None:
+                self.time_left[key].append(self._time_left(data, sim))
         return on_message
+
+    @staticmethod
+    def _time_left(data, sim):
+        from rclpy.serialization import deserialize_message
+        from trajectory_msgs.msg import JointTrajectory
+        msg = deserialize_message(data, JointTrajectory)
+        stamp = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        last = msg.points[-1].time_from_start if msg.points else None
+        tfs = 0.0 if last is None else last.sec + 1e-9 * last.nanosec
+        return tfs if stamp == 0.0 else stamp + tfs - sim
 
 
 def run(seconds=15.0, scenario='orbit', domain=None):
@@ -158,7 +175,7 @@ def run(seconds=15.0, scenario='orbit', domain=None):
     figures['rates_per_sim_s'] = {k: n / sim for k, n in rates.items()}
 
     wall_lat, sim_lat, unmatched = [], [], 0
-    for t_cmd, stamp, sim_at in ev['head']:
+    for t_cmd, stamp, sim_at in ev['desired']:
         t_pair = pairs.get(round(stamp, 6))
         if t_pair is None:
             unmatched += 1
@@ -168,11 +185,16 @@ def run(seconds=15.0, scenario='orbit', domain=None):
             sim_lat.append(sim_at - stamp)
     figures['latency_image_to_head_command_wall_ms'] = _stats_ms(wall_lat)
     figures['latency_stamp_to_head_command_sim_ms'] = _stats_ms(sim_lat)
-    figures['head_commands_matched_to_images'] = (len(wall_lat) / len(ev['head'])
-                                                  if ev['head'] else float('nan'))
-    if ev['head'] and not wall_lat:
-        figures['note'] = ('head commands do not carry the stamp of their images: latency not '
+    figures['head_commands_matched_to_images'] = (len(wall_lat) / len(ev['desired'])
+                                                  if ev['desired'] else float('nan'))
+    if ev['desired'] and not wall_lat:
+        figures['note'] = ('desired poses do not carry the stamp of their images: latency not '
                            'measurable by matching')
+    for key, left in taps.time_left.items():
+        v = np.asarray(left, dtype=float) * 1e3
+        figures[f'{key}_command_time_left_ms'] = (
+            {'p1': float(np.percentile(v, 1)), 'median': float(np.median(v)),
+             'min': float(v.min()), 'n': int(v.size)} if v.size else {'n': 0})
 
     cpu = {}
     for name in pids:
@@ -194,6 +216,11 @@ def main(argv=None):
     print(f"latency images -> head command: median {lat['median']:.1f} ms, "
           f"p99 {lat['p99']:.1f} ms (wall, n = {lat['n']})")
     print(f"real-time factor {figures['real_time_factor']:.2f}")
+    for key in ('head', 'wheel'):
+        left = figures[f'{key}_command_time_left_ms']
+        if left['n']:
+            print(f"{key} command time left on arrival: p1 {left['p1']:.1f} ms, median "
+                  f"{left['median']:.1f} ms, min {left['min']:.1f} ms (n = {left['n']})")
     for key, value in figures['rates_hz'].items():
         print(f'  {key:16s} {value:7.1f} Hz   ({figures["rates_per_sim_s"][key]:.1f} per sim s)')
     for name, c in figures['cpu'].items():

@@ -40,10 +40,11 @@ def yaw_of(pose):
     return float(np.arctan2(R[1, 0], R[0, 0]))
 
 
-def head_joints(joint_state):
-    """Head joint vector (6,) in HEAD_JOINTS order from a JointState."""
+def head_joints(joint_state, names=HEAD_JOINTS):
+    """Head joint vector (6,) in HEAD_JOINTS order from a JointState; ``names`` are the
+    robot's names of those joints (its ``joint_names``)."""
     index = {n: i for i, n in enumerate(joint_state.name)}
-    return np.array([joint_state.position[index[n]] for n in HEAD_JOINTS])
+    return np.array([joint_state.position[index[n]] for n in names])
 
 
 def target_in_base(target_pose, robot_pose):

@@ -19,312 +19,29 @@ Set ``GAZE_TEST_PLOTS=<folder>`` to write a PNG of u / v and the joints for each
 """
 
 import math
-import os
-from pathlib import Path
 import time
 
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, PoseStamped
-from head_kinematics.description import HEAD_JOINTS, load_description
-from head_kinematics.ros_utils import stamp_to_sec
 import numpy as np
 import pytest
-from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
-from rcl_interfaces.srv import SetParameters
-from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-from support.groundtruth import head_joints, model, target_in_base, yaw_of
-from support.rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
-import yaml
+from support.gaze_rig import (assert_still, DESC, EYE_PANS, GAZE, HEIGHT, inside_both, is_zero,
+                              NECK, Rig, settle_time, stamp, WIDTH)
 
 pytestmark = pytest.mark.integration
 
-DESC = load_description()
-CAM = DESC.cameras['left']
-CX, CY = CAM.cx, CAM.cy
-WIDTH, HEIGHT = CAM.width, CAM.height
-EYE_HEIGHT = 1.25
-STEP_PX = CAM.fx * DESC.joints['left_eye_pan'].step  # image motion of one step, ~0.44 px
-with open(CONFIG / 'gaze_controller.yaml', encoding='utf-8') as _f:
-    GAZE = yaml.safe_load(_f)['gaze_controller']['ros__parameters']
 HIER = GAZE['hierarchy']
 EYE_PAN_LIMIT = HIER['eye_pan_working_limit']
 HEAD_PAN_MAX = HIER['head_pan_max']
-NECK = [HEAD_JOINTS.index('neck_pan'), HEAD_JOINTS.index('neck_tilt')]
-EYE_PANS = [HEAD_JOINTS.index('left_eye_pan'), HEAD_JOINTS.index('right_eye_pan')]
-PLOTS = os.environ.get('GAZE_TEST_PLOTS')
-
-
-def stamp(msg):
-    """Header stamp of a message, s."""
-    return stamp_to_sec(msg.header.stamp)
-
-
-class Samples:
-    """Ground truth at every joint state of a time window, as arrays."""
-
-    def __init__(self, t, uv_left, uv_right, q, yaw, xy, target):
-        self.t = t
-        self.uv_left = uv_left
-        self.uv_right = uv_right
-        self.q = q
-        self.yaw = yaw
-        self.xy = xy
-        self.target = target  # target in base_link (m)
-
-    def __len__(self):
-        return len(self.t)
-
-    def errors(self, policy='symmetric'):
-        """(error_u, error_v) per sample (px) as the issue defines them for ``policy``."""
-        du_l, dv_l = self.uv_left[:, 0] - CX, self.uv_left[:, 1] - CY
-        du_r, dv_r = self.uv_right[:, 0] - CX, self.uv_right[:, 1] - CY
-        if policy == 'symmetric':
-            return np.abs(du_l + du_r) / 2.0, np.abs(dv_l + dv_r) / 2.0
-        return (np.maximum(np.abs(du_l), np.abs(du_r)),
-                np.maximum(np.abs(dv_l), np.abs(dv_r)))
-
-    def window(self, t0, t1=math.inf):
-        """The samples with t0 <= t <= t1."""
-        m = (self.t >= t0) & (self.t <= t1)
-        return Samples(self.t[m], self.uv_left[m], self.uv_right[m], self.q[m], self.yaw[m],
-                       self.xy[m], self.target[m])
-
-
-class Rig:
-    """The four processes, a probe and helpers to drive scenarios in simulated time."""
-
-    def __init__(self):
-        self.domain = new_domain_id()
-        d = self.domain
-        self.procs = [
-            NodeProcess('sim_bridge', 'sim_bridge', d, params={'scenario': 'static'}),
-            NodeProcess('stereo_perception', 'stereo_perception', d),
-            NodeProcess('base_driver', 'base_driver', d),
-            NodeProcess('gaze_controller', 'gaze_controller', d),
-        ]
-        p = self.probe = Probe(d, name='gaze_hierarchy_probe')
-        self.joints = p.recorder(JointState, 'joint_states', qos=SENSOR_RECORD_QOS)
-        self.targets = p.recorder(PoseStamped, 'sim/target_pose', qos=SENSOR_RECORD_QOS)
-        self.robots = p.recorder(PoseStamped, 'sim/robot_pose', qos=SENSOR_RECORD_QOS)
-        self.points = p.recorder(PointStamped, 'target/point')
-        self.goals = p.recorder(PoseStamped, 'base_driver/goal')
-        self.status = p.recorder(DiagnosticArray, 'gaze/status')
-        self.desired = p.recorder(JointState, 'gaze/desired_pose')
-        self.set_target_pub = p.publisher(PoseStamped, 'sim/set_target_pose')
-        self.reset_client = p.client(Trigger, 'sim_bridge/reset')
-        self.approach_client = p.client(Trigger, 'gaze_controller/approach')
-        self.stop_client = p.client(Trigger, 'gaze_controller/stop')
-        self.param_clients = {n: p.client(SetParameters, f'{n}/set_parameters')
-                              for n in ('sim_bridge', 'gaze_controller')}
-        self.joints.wait(1, timeout=60.0)
-        self.points.wait(1, timeout=60.0)
-        p.wait_for_subscribers(self.set_target_pub)
-
-    def close(self):
-        codes = [proc.stop() for proc in self.procs]
-        self.probe.close()
-        return codes
-
-    # -- time --------------------------------------------------------------------------------
-
-    def now(self):
-        """Newest simulated time (s): the stamp of the newest joint state."""
-        return stamp(self.joints.last())
-
-    def wait_sim(self, duration):
-        """Block until ``duration`` s of simulated time have passed."""
-        t_end = self.now() + duration
-        wait_for(lambda: self.now() >= t_end, 5.0 + 4.0 * duration,
-                 f'{duration:.1f} s of simulated time')
-        self.assert_alive()
-        return self.now()
-
-    def assert_alive(self):
-        dead = [p.name for p in self.procs if not p.alive()]
-        assert not dead, f'processes died: {dead}'
-
-    # -- commands ----------------------------------------------------------------------------
-
-    def set_param(self, node, name, value):
-        """Set one parameter of a node through its set_parameters service."""
-        if isinstance(value, str):
-            pv = ParameterValue(type=ParameterType.PARAMETER_STRING, string_value=value)
-        elif isinstance(value, float):
-            pv = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=value)
-        else:
-            raise TypeError(value)
-        req = SetParameters.Request(parameters=[Parameter(name=name, value=pv)])
-        return self.probe.call(self.param_clients[node], req).results[0]
-
-    def reset(self, scenario):
-        """Scenario ``scenario``, robot at the origin, head home; returns the reset's sim time."""
-        assert self.set_param('sim_bridge', 'scenario', scenario).successful
-        t_reset = self.now()
-        assert self.probe.call(self.reset_client, Trigger.Request()).success
-        self.wait_sim(0.1)
-        return t_reset
-
-    def put_target(self, azimuth, distance=1.5, elevation=0.0, relative_to=None):
-        """Put the target at an azimuth / elevation (rad) and distance (m) from the eye-height
-        point above the robot (its current pose when ``relative_to`` is a robot pose)."""
-        x0, y0, heading = 0.0, 0.0, 0.0
-        if relative_to is not None:
-            x0, y0 = relative_to.pose.position.x, relative_to.pose.position.y
-            heading = yaw_of(relative_to.pose)
-        ce = math.cos(elevation)
-        msg = PoseStamped()
-        msg.header.frame_id = 'world'
-        msg.pose.position.x = x0 + distance * ce * math.cos(heading + azimuth)
-        msg.pose.position.y = y0 + distance * ce * math.sin(heading + azimuth)
-        msg.pose.position.z = EYE_HEIGHT + distance * math.sin(elevation)
-        msg.pose.orientation.w = 1.0
-        t_before = self.now()
-        self.set_target_pub.publish(msg)
-        xyz = np.array([msg.pose.position.x, msg.pose.position.y, msg.pose.position.z])
-
-        def jump_instant():
-            """Stamp of the first ground-truth target pose at the new place, or None."""
-            for m in self.targets.snapshot()[-400:]:
-                p = m.pose.position
-                if stamp(m) >= t_before and np.linalg.norm([p.x, p.y, p.z] - xyz) < 1e-6:
-                    return stamp(m)
-            return None
-        wait_for(lambda: jump_instant() is not None, 10.0, 'the target at its new pose')
-        return jump_instant()
-
-    # -- ground truth ------------------------------------------------------------------------
-
-    def samples(self, t0, t1=math.inf):
-        """Ground truth at every joint state with t0 <= stamp <= t1."""
-        js = [m for m in self.joints.snapshot() if t0 <= stamp(m) <= t1]
-        if js:
-            for rec in (self.targets, self.robots):
-                rec.wait_stamp(stamp(js[-1]))
-        targets = {round(stamp(m), 4): m for m in self.targets.snapshot()}
-        robots = {round(stamp(m), 4): m for m in self.robots.snapshot()}
-        rows = []
-        mdl = model()
-        for m in js:
-            key = round(stamp(m), 4)
-            tp, rp = targets.get(key), robots.get(key)
-            if tp is None or rp is None:
-                continue
-            q = head_joints(m)
-            p_base = target_in_base(tp, rp)
-            uv_l, uv_r = mdl.project_both(q, p_base)
-            rows.append((stamp(m), uv_l, uv_r, q, yaw_of(rp.pose),
-                         (rp.pose.position.x, rp.pose.position.y), p_base))
-        assert rows, 'no ground-truth samples in the window'
-        cols = list(zip(*rows))
-        return Samples(np.array(cols[0]), np.array(cols[1]), np.array(cols[2]),
-                       np.array(cols[3]), np.unwrap(np.array(cols[4])), np.array(cols[5]),
-                       np.array(cols[6]))
-
-    def wait_status(self, predicate, t0, duration, what):
-        """Wait up to ``duration`` s of simulated time until ``predicate`` holds for the
-        gaze/status dicts published since sim time ``t0`` (oldest first)."""
-        t_end = self.now() + duration
-        while not predicate(self.status_values(t0)):
-            assert self.now() < t_end, f'{what} within {duration:.1f} s of simulated time'
-            self.wait_sim(0.1)
-        return self.now()
-
-    def found_after_search(self, t0, duration):
-        """Wait until, since ``t0``, the eyes searched and the target was then tracked
-        again; returns the sim time of the first status seeing it."""
-        def found(values):
-            i = next((k for k, v in enumerate(values) if v.get('searching') == '1'), None)
-            return i is not None and any(v['target_lost'] == '0' for v in values[i:])
-        self.wait_status(found, t0, duration, 'the target found by the search')
-        msgs = [m for m in self.status.snapshot() if stamp(m) >= t0]
-        values = [{kv.key: kv.value for kv in m.status[0].values} for m in msgs]
-        i = next(k for k, v in enumerate(values) if v.get('searching') == '1')
-        return next(stamp(m) for m, v in zip(msgs[i:], values[i:]) if v['target_lost'] == '0')
-
-    def status_values(self, t0):
-        """gaze/status key-value dicts published since sim time t0."""
-        return [{kv.key: kv.value for kv in m.status[0].values}
-                for m in self.status.snapshot() if stamp(m) >= t0]
-
-    def plot(self, name, s, policy='symmetric'):
-        """Write u, v errors, joints and base yaw to $GAZE_TEST_PLOTS/<name>.png."""
-        if not PLOTS:
-            return
-        import matplotlib
-        matplotlib.use('Agg')
-        import matplotlib.pyplot as plt
-        eu, ev = s.errors(policy)
-        t = s.t - s.t[0]
-        fig, ax = plt.subplots(3, 1, figsize=(10, 9), sharex=True)
-        ax[0].plot(t, s.uv_left[:, 0] - CX, label='du left')
-        ax[0].plot(t, s.uv_right[:, 0] - CX, label='du right')
-        ax[0].plot(t, eu, 'k', label=f'{policy} error u')
-        ax[1].plot(t, s.uv_left[:, 1] - CY, label='dv left')
-        ax[1].plot(t, s.uv_right[:, 1] - CY, label='dv right')
-        ax[1].plot(t, ev, 'k', label=f'{policy} error v')
-        for i, n in enumerate(HEAD_JOINTS):
-            ax[2].plot(t, np.degrees(s.q[:, i]), label=n)
-        ax[2].plot(t, np.degrees(s.yaw - s.yaw[0]), 'k', label='base yaw')
-        # Far outside an image the projection grows without bound: keep the axes readable
-        # and shade the spans with the target outside either image.
-        ax[0].set_ylim(-1.5 * WIDTH, 1.5 * WIDTH)
-        ax[1].set_ylim(-1.5 * HEIGHT, 1.5 * HEIGHT)
-        out = ~inside_both(s)
-        for a in ax[:2]:
-            a.fill_between(t, 0, 1, where=out, color='0.85', transform=a.get_xaxis_transform(),
-                           label='outside an image')
-        for a, unit in zip(ax, ('px', 'px', 'deg')):
-            a.grid()
-            a.legend(loc='upper right', fontsize=7)
-            a.set_ylabel(unit)
-        ax[2].set_xlabel('simulated time (s)')
-        Path(PLOTS).mkdir(parents=True, exist_ok=True)
-        fig.savefig(Path(PLOTS) / f'{name}.png', dpi=70)
-        plt.close(fig)
 
 
 @pytest.fixture(scope='module')
 def rig():
-    r = Rig()
+    r = Rig(name='gaze_hierarchy_probe')
     try:
         yield r
     finally:
         codes = r.close()
     assert codes == [0, 0, 0, 0], f'exit codes {codes}'
-
-
-def settle_time(s, t_jump, tol_px, policy='symmetric'):
-    """Time (s) after ``t_jump`` from which both errors stay within ``tol_px`` (inf if never)."""
-    eu, ev = s.errors(policy)
-    bad = np.nonzero((eu > tol_px) | (ev > tol_px))[0]
-    if len(bad) == 0:
-        return 0.0
-    if bad[-1] == len(s) - 1:
-        return math.inf
-    return s.t[bad[-1] + 1] - t_jump
-
-
-def inside_both(s, margin=0.0):
-    """Per sample: the target's true pixel lies inside both images (``margin`` px in)."""
-    ok = np.ones(len(s), dtype=bool)
-    for uv in (s.uv_left, s.uv_right):
-        ok &= (uv[:, 0] >= margin) & (uv[:, 0] <= WIDTH - 1 - margin)
-        ok &= (uv[:, 1] >= margin) & (uv[:, 1] <= HEIGHT - 1 - margin)
-    return ok
-
-
-def is_zero(goal):
-    """A base_driver/goal asking for no motion (stop)."""
-    return goal.pose.position.x == 0.0 and abs(goal.pose.orientation.z) < 1e-9
-
-
-def assert_still(s, what):
-    """The neck joints and the base did not move over the samples."""
-    neck = s.q[:, NECK]
-    assert np.ptp(neck, axis=0).max() == 0.0, f'{what}: the neck moved'
-    assert np.ptp(s.yaw) < math.radians(0.05), f'{what}: the base turned'
-    assert np.ptp(s.xy, axis=0).max() < 1e-3, f'{what}: the base drove'
 
 
 # -- scenarios ---------------------------------------------------------------------------------
@@ -341,6 +58,7 @@ def test_static_eyes_only_within_a_step(rig):
     assert eu.max() <= 1.0 and ev.max() <= 1.0, (eu.max(), ev.max())
     status = rig.status_values(t1 - 1.0)
     assert status and all(v['mode'] == 'track' and v['level'] == 'eyes' for v in status)
+    rig.assert_no_rejections()
 
 
 def test_verge_policy_centres_both_images(rig):
@@ -426,8 +144,10 @@ def test_orbit(rig):
         assert np.all((uv[:, 0] >= 0) & (uv[:, 0] <= WIDTH - 1)), 'target left an image (u)'
         assert np.all((uv[:, 1] >= 0) & (uv[:, 1] <= HEIGHT - 1)), 'target left an image (v)'
     eu, ev = s.errors('symmetric')
-    assert np.percentile(eu, 95) <= 6.0, np.percentile(eu, 95)
-    assert np.percentile(ev, 95) <= 4.0, np.percentile(ev, 95)
+    print(f'orbit: p95 error u {np.percentile(eu, 95):.2f} px, v {np.percentile(ev, 95):.2f} px')
+    assert np.percentile(eu, 95) <= 3.0, np.percentile(eu, 95)
+    assert np.percentile(ev, 95) <= 2.0, np.percentile(ev, 95)
+    rig.assert_no_rejections()
     # The base turns only while the head sits at its pan limit (+-1 deg).
     dt = np.gradient(s.t)
     rate = np.gradient(s.yaw) / dt
@@ -504,5 +224,6 @@ def test_approach_from_the_home_pose(rig):
     assert eu[driving].max() <= 25.0 and ev[driving].max() <= 10.0, (eu[driving].max(),
                                                                      ev[driving].max())
     assert rig.status_values(t_cmd)[-1]['mode'] == 'approach'
+    rig.assert_no_rejections()
     assert rig.probe.call(rig.stop_client, Trigger.Request()).success
     time.sleep(0.2)

@@ -27,7 +27,6 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from support.groundtruth import head_joints, model, target_in_base, yaw_of
 from support.rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
-from trajectory_msgs.msg import JointTrajectory
 import yaml
 
 pytestmark = pytest.mark.integration
@@ -113,7 +112,9 @@ class Rig:
         self.targets = p.recorder(PoseStamped, 'sim/target_pose', qos=SENSOR_RECORD_QOS)
         self.robots = p.recorder(PoseStamped, 'sim/robot_pose', qos=SENSOR_RECORD_QOS)
         self.status = p.recorder(DiagnosticArray, 'gaze/status')
-        self.commands = p.recorder(JointTrajectory, 'head_controller/joint_trajectory')
+        # The head commands' poses, stamped with their images' stamp (the commands themselves
+        # carry a zero stamp: start at arrival).
+        self.commands = p.recorder(JointState, 'gaze/desired_pose')
         self.set_target_pub = p.publisher(PoseStamped, 'sim/set_target_pose')
         self.reset_client = p.client(Trigger, 'sim_bridge/reset')
         self.approach_client = p.client(Trigger, 'gaze_controller/approach')
@@ -254,7 +255,7 @@ def test_switching_strategy_does_not_jump_the_commands(rig):
     t1 = rig.wait_sim(2.0)
     commands = [m for m in rig.commands.snapshot() if stamp(m) >= t_switch]
     assert len(commands) > 30
-    positions = np.array([m.points[0].positions for m in commands])
+    positions = np.array([m.position[:6] for m in commands])
     # The new strategy starts from the measured pose and turns the eyes from the hierarchy's
     # symmetric pose to a vergence on the target (~6 deg) at its own pace: no command jumps.
     steps = np.degrees(np.abs(np.diff(positions, axis=0)))

@@ -22,7 +22,6 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from support.groundtruth import image_errors, true_pixels
 from support.rosgraph import NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
-from trajectory_msgs.msg import JointTrajectory
 
 pytestmark = pytest.mark.integration
 
@@ -77,7 +76,8 @@ def test_base_stops_when_perception_dies_and_tracking_resumes_after_restart():
         target = probe.recorder(PoseStamped, 'sim/target_pose', keep=200)
         joints = probe.recorder(JointState, 'joint_states', SENSOR_RECORD_QOS, keep=600)
         points = probe.recorder(PointStamped, 'target/point')
-        commands = probe.recorder(JointTrajectory, 'head_controller/joint_trajectory')
+        # The head commands' poses, stamped with their images (the commands start at arrival).
+        commands = probe.recorder(JointState, 'gaze/desired_pose')
         for rec in (clock, robot, target, joints, points, commands):
             probe.wait_for_publishers(rec, timeout=40.0)
         clock.wait(1, timeout=40.0)

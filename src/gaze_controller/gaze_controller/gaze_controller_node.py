@@ -4,7 +4,12 @@ Thin wrapper around :class:`gaze_controller.controller.GazeController` (topics o
 ``interfaces.md``):
 
 * subscribes ``target/point`` (PointStamped in ``base_frame``), ``target/left_pixel``,
-  ``target/right_pixel`` (PointStamped, x = u, y = v px) and ``joint_states`` (sensor QoS);
+  ``target/right_pixel`` (PointStamped, x = u, y = v px) and ``joint_states`` (sensor QoS;
+  from one publisher or several, each with some of the joints under the robot's names,
+  ``joint_names``; NaN velocities are estimated from the positions; other joints are ignored,
+  logged once per name and listed in ``gaze/status`` as ``unknown_joints``; a joint not heard
+  for ``max_stamp_age`` is missing: ``joints_missing`` in ``gaze/status``, and no cycle runs
+  while a head joint is);
 * publishes ``head_controller/joint_trajectory`` (six named head joints, one point),
   ``base_driver/goal`` (PoseStamped in base_link: yaw and forward distance relative to
   base_link at the stamp; resent every cycle while the base moves, then one zero goal to stop
@@ -32,14 +37,15 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
-from head_kinematics.ros_utils import (check_parameter_value, COMMAND_QOS, declare_parameter,
-                                       JOINT_STATES_SUB_QOS, ParameterValueError,
-                                       parse_joint_state, run_node, SENSOR_SUB_QOS, sec_to_stamp,
-                                       stamp_to_sec, ThrottledWarnings)
+from head_kinematics.ros_utils import (check_parameter_value, COMMAND_QOS, declare_joint_names,
+                                       declare_parameter, JOINT_STATES_SUB_QOS,
+                                       ParameterValueError, run_node, SENSOR_SUB_QOS,
+                                       sec_to_stamp, stamp_to_sec, ThrottledWarnings)
 from head_kinematics.transforms import quaternion_xyzw_from_matrix, rot_z
 
 from .controller import CONTROLLER_PARAMETERS, GazeController, MODES
 from .eye_pose import EYE_POLICIES
+from .head_command import head_command_time
 from .strategy import load_strategies
 
 __all__ = ['GazeControllerNode', 'main']
@@ -72,6 +78,9 @@ class GazeControllerNode(Node):
         }
         self.base_frame = self._declare('base_frame', 'base_link',
                                         'frame target/point must be in', read_only=True)
+        self._joint_reader = declare_joint_names(self)
+        #: The robot's joint names (``joint_names``), in ALL_JOINTS order.
+        self.joint_names = self._joint_reader.name_map.robot_names
         status_rate = self._declare('status_rate', 10.0, 'rate of the target-loss check and '
                                     'of gaze/status while no target arrives', unit='Hz',
                                     min_value=1.0, max_value=100.0, read_only=True)
@@ -93,6 +102,11 @@ class GazeControllerNode(Node):
         except ValueError as exc:
             raise ParameterValueError(str(exc)) from None
         self._camera_frames = {s: self.core.model.camera[s].frame for s in ('left', 'right')}
+        joints = [self.core.model.description.joint(n) for n in HEAD_JOINTS]
+        self._head_max_velocity = [j.max_velocity for j in joints]
+        self._head_max_acceleration = [j.max_acceleration for j in joints]
+        # The robot's names of the head joints (the joint_names parameter, when declared).
+        self._head_joint_names = list(getattr(self, 'joint_names', ALL_JOINTS)[:6])
 
         self._head_pub = self.create_publisher(JointTrajectory,
                                                'head_controller/joint_trajectory', COMMAND_QOS)
@@ -185,20 +199,22 @@ class GazeControllerNode(Node):
         self._warnings.warn(text)
 
     def _on_joint_state(self, msg):
+        # Any subset of the joints (one broadcaster's); others than joint_names are ignored.
         try:
-            joints = parse_joint_state(msg, known_names=ALL_JOINTS)
-            missing = [n for n in ALL_JOINTS if n not in joints]
-            if missing:
-                raise ValueError(f'joints missing: {missing}')
+            joints = self._joint_reader.parse_message(msg).pairs()
         except ValueError as exc:
             self._warn(f'joint_states dropped: {exc}')
+            return
+        if not joints:
             return
         stamp = stamp_to_sec(msg.header.stamp)
         problem = self.core.stamp_problem(stamp, self._now())
         if problem:
             self._warn(f'joint_states dropped: {problem}')
             return
-        self.core.on_joint_state(stamp, joints)
+        problem = self.core.on_joint_state(stamp, joints)
+        if problem:
+            self._warn(f'joint_states wheels: {problem}')
 
     def _on_point(self, msg):
         if msg.header.frame_id != self.base_frame:
@@ -249,14 +265,7 @@ class GazeControllerNode(Node):
         if stamp is None:
             stamp = sec_to_stamp(self._now())
         if out.head is not None:
-            traj = JointTrajectory()
-            traj.header.stamp = stamp
-            traj.joint_names = list(HEAD_JOINTS)
-            point = JointTrajectoryPoint()
-            point.positions = [float(v) for v in out.head]
-            point.time_from_start = Duration(seconds=1.0 / 30.0).to_msg()
-            traj.points = [point]
-            self._head_pub.publish(traj)
+            self._publish_head(out.head)
         if out.goal is not None:
             goal_stamp, yaw, forward = out.goal
             goal = PoseStamped()
@@ -276,6 +285,22 @@ class GazeControllerNode(Node):
         if out.status:
             self._publish_status(out.status, stamp_to_sec(stamp))
 
+    def _publish_head(self, head):
+        # Stamp zero: a joint_trajectory_controller starts the point at its arrival, from the
+        # joints' measured angles then; the images' stamp stays on gaze/desired_pose.
+        q = self.core.measured_head()
+        lead = self.core.cfg.actuation_lead
+        duration = lead if q is None else head_command_time(
+            q, self.core.head_velocity, head, self._head_max_velocity,
+            self._head_max_acceleration, lead)
+        traj = JointTrajectory()
+        traj.joint_names = list(self._head_joint_names)
+        point = JointTrajectoryPoint()
+        point.positions = [float(v) for v in head]
+        point.time_from_start = Duration(seconds=duration).to_msg()
+        traj.points = [point]
+        self._head_pub.publish(traj)
+
     def _publish_status(self, status, stamp_sec):
         msg = DiagnosticArray()
         msg.header.stamp = sec_to_stamp(stamp_sec)
@@ -289,6 +314,9 @@ class GazeControllerNode(Node):
                       status.get('mode') != 'idle' else
                       f'{status.get("mode")}: level {status.get("level")}')
         st.values = [KeyValue(key=str(k), value=_fmt(v)) for k, v in status.items()]
+        if self._joint_reader.unknown:  # joints of joint_states not in joint_names: ignored
+            st.values.append(KeyValue(key='unknown_joints',
+                                      value=self._joint_reader.unknown.summary()))
         msg.status = [st]
         self._status_pub.publish(msg)
 
