@@ -137,7 +137,7 @@ class Simulation:
             self.rates['joint_state:head'] = float(joint_state_rate)
             self.rates['joint_state:wheels'] = float(wheel_joint_state_rate)
         self.world = SimWorld(self.description, dt=self.dt, target_type=target_type)
-        self.stepper = StepperBank.from_description(self.description, HEAD_JOINTS)
+        self.stepper = StepperBank.from_description(self.description, HEAD_JOINTS, dt=self.dt)
         self.head_controller = JointTrajectoryController(
             names[:6], head_controller, has_velocity_state=self.stepper_velocity,
             name='head_controller', update_period=self.dt)
@@ -236,7 +236,7 @@ class Simulation:
         """
         self.world.reset()
         self.world.time = self.time
-        self.stepper.reset(time=self.time)
+        self.stepper.reset()
         self.head_controller.reset(np.zeros(6))
         self.wheel_controller.reset(self.wheel_positions())
         self.scenario_start = self.time
@@ -264,26 +264,18 @@ class Simulation:
         now = self.time
         q, qd = self.world.joint_positions(), self.world.joint_velocities()
         head = self.head_controller.update(now, q[:6], qd[:6] if self.stepper_velocity else None)
-        self._command_steppers(head.positions, now)
+        self.stepper.command(head.positions, head.velocities)
         wheels = self.wheel_controller.update(now, q[6:8], qd[6:8])
         self.world.set_wheel_reference(wheels.positions, wheels.velocities)
         self._step_index += 1
         self.time = self._step_index * self.dt
-        self.world.step(head=self.stepper.state(self.time))
+        self.world.step(head=self.stepper.advance())
         self._place_target()
         return Due(clock=self._tickers['clock'].due(self.time),
                    joint_states=tuple(name.split(':')[1] for name in self.rates
                                       if name.startswith('joint_state:') and
                                       self._tickers[name].due(self.time)),
                    camera=self._tickers['camera'].due(self.time))
-
-    def _command_steppers(self, positions, now):
-        # A stepper driver takes a new target whenever the commanded position moves to
-        # another step; between such changes it keeps running the profile it has.
-        targets = self.stepper.quantize(np.clip(positions, self._head_lower, self._head_upper))
-        changed = np.nonzero(targets != self.stepper.targets())[0]
-        if changed.size:
-            self.stepper.command({HEAD_JOINTS[i]: float(targets[i]) for i in changed}, now)
 
     def joint_state(self, group='all'):
         """``(names, positions rad, velocities rad/s, efforts)`` of a broadcaster at this

@@ -1,15 +1,19 @@
 """Stepper motor emulation for the six head joints. No rclpy.
 
-Each joint follows the time-optimal profile of a stepper driver with a trapezoidal ramp: it
-accelerates at its ``max_acceleration`` up to at most its ``max_velocity``, coasts, and brakes
-at ``max_acceleration`` so that it stops exactly on the target; a new target replans from the
-current position and velocity (so a reversal first brakes). Positions the driver reports are
-whole numbers of steps (``step`` rad): the target is rounded to the nearest step inside the
-range, and the continuous profile position is rounded to the nearest step.
+The head's stepper drivers sit below its joint_trajectory_controller: at every update the
+controller commands a position (with the trajectory's velocity there) and each driver steps its
+motor onto it within its limits, at most ``max_velocity`` and with speed changes of at most
+``max_acceleration``: the law of :class:`~sim_bridge.servo.PositionServo`, the commanded speed
+as feed-forward plus the braking speed that stops on the command. A command held still is
+therefore reached on the time-optimal trapezoid (accelerate, coast, brake to rest on it) and a
+moving one is followed without lag. Positions the driver reports are whole numbers of steps
+(``step`` rad); a command is clamped to the range and rounded to the nearest whole step inside
+it.
 
 For the reference robot (``config/robot.yaml``): eyes 200 deg/s, 2000 deg/s^2; neck 43.2 deg/s,
 200 deg/s^2; 0.072 deg per step. A 20 deg eye saccade takes 2 sqrt(20 / 2000) = 0.2 s (it just
-reaches 200 deg/s at mid-way); a move of d >= v^2 / a takes d / v + v / a.
+reaches 200 deg/s at mid-way); a move of d >= v^2 / a takes d / v + v / a
+(:func:`~head_kinematics.motion.move_duration`).
 """
 
 import math
@@ -18,7 +22,13 @@ import numpy as np
 
 from head_kinematics.motion import move_duration, plan_move
 
+from .servo import PositionServo
+
 __all__ = ['move_duration', 'plan_move', 'StepperBank']  # the profiles are re-exported
+
+#: Gain (1/s) of the drivers' last stretch onto a command: 100/s brings an eye within half a
+#: step (0.036 deg) of a held command 25 ms after its braking curve meets the command.
+STEPPER_GAIN = 100.0
 
 
 class StepperBank:
@@ -36,7 +46,8 @@ class StepperBank:
         Joint names, for :meth:`command` by name.
     """
 
-    def __init__(self, lower, upper, max_velocity, max_acceleration, step, names=None):
+    def __init__(self, lower, upper, max_velocity, max_acceleration, step, names=None,
+                 dt=1.0 / 240.0):
         arrays = [np.asarray(v, dtype=float).reshape(-1)
                   for v in (lower, upper, max_velocity, max_acceleration, step)]
         n = arrays[0].size
@@ -58,28 +69,31 @@ class StepperBank:
         # The extreme whole-step positions inside the range.
         self._lowest = np.ceil(self.lower / self.step - 1e-9) * self.step
         self._highest = np.floor(self.upper / self.step + 1e-9) * self.step
+        self.dt = float(dt)
+        self._servo = PositionServo(self.max_velocity, self.max_acceleration, self.dt,
+                                    gain=STEPPER_GAIN, size=n)
         self.reset()
 
     @classmethod
-    def from_description(cls, description, names):
-        """A bank for the named head joints of a ``RobotDescription``."""
+    def from_description(cls, description, names, dt=1.0 / 240.0):
+        """A bank for the named head joints of a ``RobotDescription``, stepped every ``dt`` s."""
         specs = [description.joint(n) for n in names]
         return cls([j.lower for j in specs], [j.upper for j in specs],
                    [j.max_velocity for j in specs], [j.max_acceleration for j in specs],
-                   [j.step for j in specs], names=names)
+                   [j.step for j in specs], names=names, dt=dt)
 
     def __len__(self):
         return len(self.names)
 
-    def reset(self, positions=None, time=0.0):
-        """All joints at rest at ``positions`` (rad, rounded to steps; home by default)."""
+    def reset(self, positions=None):
+        """All joints at rest at ``positions`` (rad, rounded to steps; home by default),
+        holding there."""
         n = len(self.names)
         start = np.zeros(n) if positions is None else self.quantize(positions)
-        self._x0 = start.copy()
-        self._v0 = np.zeros(n)
-        self._t0 = np.full(n, float(time))
-        self._segments = [[] for _ in range(n)]
+        self._x = start.copy()
+        self._v = np.zeros(n)
         self._targets = start.copy()
+        self._servo.reset(start)
 
     def quantize(self, positions):
         """Positions (rad) rounded to whole steps and kept inside the range."""
@@ -87,67 +101,53 @@ class StepperBank:
         return np.clip(np.round(q / self.step) * self.step, self._lowest, self._highest)
 
     def targets(self):
-        """The current targets (rad, whole steps)."""
+        """The current commands (rad, whole steps)."""
         return self._targets.copy()
 
-    def command(self, targets, time):
-        """Send position targets (rad) at ``time`` (s): a dict by name or a full array.
+    def command(self, targets, velocities=None):
+        """Command positions (rad): a dict by name or a full array, moving at ``velocities``
+        (rad/s, same form; none: held still). Joints not named keep their commands.
 
-        Joints not named keep their targets. Returns the names whose target lay outside the
-        range and was clamped.
+        Returns the names whose command lay outside the range and was clamped.
         """
         if isinstance(targets, dict):
             items = [(self._index[name], float(value)) for name, value in targets.items()]
+            rates = {self._index[k]: float(v) for k, v in (velocities or {}).items()}
         else:
             values = np.asarray(targets, dtype=float).reshape(-1)
             if values.size != len(self.names):
                 raise ValueError(f'need {len(self.names)} targets, got {values.size}')
             items = list(enumerate(values))
+            rates = ({} if velocities is None else
+                     dict(enumerate(np.asarray(velocities, dtype=float).reshape(-1))))
         clamped = []
+        rate = self._servo.rate
         for i, value in items:
-            if not math.isfinite(value):
-                raise ValueError(f'target of {self.names[i]} is not finite')
+            if not math.isfinite(value) or not math.isfinite(rates.get(i, 0.0)):
+                raise ValueError(f'command of {self.names[i]} is not finite')
             if value < self.lower[i] or value > self.upper[i]:
                 clamped.append(self.names[i])
             inside = min(max(value, self.lower[i]), self.upper[i])
-            target = float(np.clip(np.round(inside / self.step[i]) * self.step[i],
-                                   self._lowest[i], self._highest[i]))
-            x, v = self._state(i, time)
-            self._x0[i], self._v0[i], self._t0[i] = x, v, float(time)
-            self._segments[i] = plan_move(x, v, target, self.max_velocity[i],
-                                          self.max_acceleration[i])
-            self._targets[i] = target
+            self._targets[i] = float(np.clip(np.round(inside / self.step[i]) * self.step[i],
+                                             self._lowest[i], self._highest[i]))
+            # A command at a limit stops there: no speed carries past it.
+            within = self._lowest[i] < self._targets[i] < self._highest[i]
+            rate[i] = rates.get(i, 0.0) if within else 0.0
+        self._servo.set_reference(self._targets, rate)
         return clamped
 
-    def _state(self, i, time):
-        """Continuous profile position (rad) and velocity (rad/s) of joint ``i`` at ``time``."""
-        x, v = self._x0[i], self._v0[i]
-        t = max(0.0, float(time) - self._t0[i])
-        for duration, acc in self._segments[i]:
-            dt = min(t, duration)
-            x += v * dt + 0.5 * acc * dt * dt
-            v += acc * dt
-            t -= dt
-            if t <= 0.0:
-                break
-        else:
-            # Profile complete: at rest exactly on the target.
-            if self._segments[i]:
-                return float(self._targets[i]), 0.0
-        return float(x), float(v)
+    def advance(self):
+        """Step the drivers through one period ``dt``; returns the new :meth:`state`."""
+        # The driver steps at the commanded speed through the period.
+        self._v = self._servo.command(self._x)
+        self._x = np.clip(self._x + self._v * self.dt, self._lowest, self._highest)
+        return self.state()
 
-    def state(self, time):
-        """``(positions, velocities)`` at ``time``: whole-step positions (rad), rad/s."""
-        xs = np.empty(len(self.names))
-        vs = np.empty(len(self.names))
-        for i in range(len(self.names)):
-            xs[i], vs[i] = self._state(i, time)
-        return self.quantize(xs), vs
+    def state(self):
+        """``(positions, velocities)``: whole-step positions (rad), rad/s."""
+        return self.quantize(self._x), self._v.copy()
 
-    def moving(self, time):
-        """True for each joint whose profile has not finished at ``time``."""
-        out = np.zeros(len(self.names), bool)
-        for i in range(len(self.names)):
-            total = sum(d for d, _ in self._segments[i])
-            out[i] = float(time) - self._t0[i] < total
-        return out
+    def moving(self):
+        """True for each joint not yet at rest on its command."""
+        return (np.abs(self.quantize(self._x) - self._targets) > 1e-12) | (
+            np.abs(self._v) > 1e-6)
