@@ -21,17 +21,29 @@ pytestmark = pytest.mark.integration
 
 SCRIPT = textwrap.dedent("""
     import sys
+    import threading
     import time
     import rclpy
     from rclpy.node import Node
     from head_kinematics.ros_utils import run_node
 
-    MODE = sys.argv[1]   # shutdown, running: the callback fails; once, forever: it is busy
+    MODE = sys.argv[1]   # shutdown, running: the callback fails; once, forever: it is busy;
+                         # thread: a worker thread dies
 
     class Probe(Node):
         def __init__(self):
             super().__init__('run_node_probe')
+            if MODE == 'thread':
+                threading.Thread(target=self._worker, daemon=True).start()
+                return
             self.create_timer(0.05, self._work)
+
+        def _worker(self):
+            time.sleep(0.3)
+            try:
+                raise RuntimeError('physics server gone')
+            except RuntimeError as exc:
+                self.fatal_error = exc
 
         def _work(self):
             if MODE in ('shutdown', 'running'):
@@ -62,6 +74,12 @@ def test_a_failure_after_the_shutdown_is_a_clean_exit():
     done = run('shutdown')
     assert done.returncode == 0, done.stderr
     assert 'Traceback' not in done.stderr, done.stderr
+
+
+def test_a_dead_worker_thread_ends_the_process_with_its_reason():
+    done = run('thread')
+    assert done.returncode == 1, done.stderr
+    assert "stopping: RuntimeError('physics server gone')" in done.stderr, done.stderr
 
 
 def test_a_failure_while_running_is_raised():

@@ -408,13 +408,18 @@ class _StopRequest:
         self.requested = True
 
 
+def _fatal(node):
+    return getattr(node, 'fatal_error', None)
+
+
 def run_node(node_factory, args=None):
     """Entry point body shared by every executable: init, spin, clean shutdown.
 
     Spins in :func:`make_executor`'s executor until SIGINT or SIGTERM (see
     :class:`_StopRequest`) or an external shutdown. Exits with status 2 (and a fatal log
     naming the parameter) if the node refuses its parameters, 0 on Ctrl-C or an external
-    shutdown.
+    shutdown, and 1 once the node's ``fatal_error`` is set (a worker thread that died sets
+    it to its exception).
     """
     stop = _StopRequest()
     previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -433,8 +438,13 @@ def run_node(node_factory, args=None):
         else:
             node = node_factory()
         executor.add_node(node)
-        while rclpy.ok() and not stop.requested:
+        while rclpy.ok() and not stop.requested and _fatal(node) is None:
             executor.spin_once(timeout_sec=0.1)
+        if _fatal(node) is not None:
+            # A worker thread of the node died (sim_bridge's simulation loop): without it the
+            # node is a shell that answers nothing, so the process ends and says why.
+            node.get_logger().fatal(f'stopping: {_fatal(node)!r}')
+            code = 1
     except ParameterValueError as exc:
         # The executable's name is what the user typed after `ros2 run <package>`.
         name = os.path.basename(sys.argv[0]) or getattr(node_factory, '__name__', 'node')

@@ -109,6 +109,8 @@ class SimBridgeNode(Node):
         self._camera_info = {s: self._make_camera_info(s) for s in _SIDES}
 
         self._running = True
+        #: The exception that stopped the simulation loop (run_node then ends the process).
+        self.fatal_error = None
         self._thread = threading.Thread(target=self._loop, name='sim_loop', daemon=True)
         self._thread.start()
         self.get_logger().info(
@@ -386,9 +388,11 @@ class SimBridgeNode(Node):
                     self._publish_stats(stamp)
         except Exception as exc:
             # Ctrl-C shuts the context down under the loop's feet: that is a normal exit.
+            # Otherwise the process must not live on without its simulation (no clock, an
+            # inbox that only grows): run_node ends it on fatal_error.
             if self._running and self.context.ok():
                 self.get_logger().fatal(f'simulation loop stopped: {exc!r}')
-                raise
+                self.fatal_error = exc
 
     def _publish_joint_states(self, stamp, groups):
         for group in groups:
