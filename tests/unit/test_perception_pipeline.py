@@ -106,6 +106,17 @@ def test_waiting_pair_expires_when_no_joint_state_comes():
     assert outs[0].stamp == 3.05 and 'within 0.100 s' in outs[0].message
 
 
+def test_pairs_waiting_on_a_clock_that_stands_still_are_capped():
+    # A frozen clock: every pair carries one stamp, never far enough from the others to expire.
+    p = perception(max_joint_lag=0.1)
+    p.add_joint_state(3.0, joints(Q0))
+    images = render(Q0)
+    outs = [o for _ in range(3 * pl.MAX_WAITING) for o in feed(p, 3.05, images)]
+    assert len(p._waiting) == pl.MAX_WAITING
+    assert len(outs) == 2 * pl.MAX_WAITING
+    assert all(o.reason == pl.WAITING_FULL and 'oldest' in o.message for o in outs)
+
+
 def test_clock_reset_does_not_leave_a_pair_waiting_forever():
     # A simulator reset restarts time near zero while a pair of the old time still waits.
     p = perception(max_joint_lag=0.1)

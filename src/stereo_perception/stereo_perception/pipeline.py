@@ -55,6 +55,8 @@ __all__ = [
     'RIGHT_ONLY',
     'AT_BORDER',
     'UNPAIRED',
+    'WAITING_FULL',
+    'MAX_WAITING',
 ]
 
 SIDES = ('left', 'right')
@@ -73,6 +75,11 @@ NOT_SEEN = 'not_seen'
 LEFT_ONLY = 'left_only'
 RIGHT_ONLY = 'right_only'
 AT_BORDER = 'at_image_border'
+WAITING_FULL = 'too_many_pairs_waiting'
+#: Most stereo pairs kept waiting for their joint state: a few camera frames' worth within
+#: ``max_joint_lag``; more (images that repeat one stamp, a clock that stands still) drop the
+#: oldest.
+MAX_WAITING = 8
 UNPAIRED = 'unpaired'
 
 
@@ -236,6 +243,7 @@ class StereoPerception:
         self.intrinsics = {side: None for side in SIDES}
         self.camera_frames = {side: self.model.camera[side].frame for side in SIDES}
         self._waiting = deque()
+        self._dropped = []    # pairs pushed out of _waiting, reported by the next add_image
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -298,6 +306,8 @@ class StereoPerception:
             result = self._pair(*pair)
             if result is not None:
                 outcomes.append(result)
+        outcomes += self._dropped
+        self._dropped = []
         return ImageOutcome(side, stamp, detection), outcomes
 
     # -- processing --------------------------------------------------------------------------
@@ -347,6 +357,12 @@ class StereoPerception:
         if lookup.reason == TOO_NEW:
             lag = stamp - self.buffer.newest
             if lag <= self.max_joint_lag:
+                if len(self._waiting) >= MAX_WAITING:
+                    old, left_w, right_w = self._waiting.popleft()
+                    self._dropped.append(self._outcome(
+                        old, left_w, right_w, reason=WAITING_FULL,
+                        message=f'{MAX_WAITING} pairs already wait for their joint state: '
+                                f'the oldest ({old:.3f} s) is dropped'))
                 self._waiting.append((stamp, left, right))
                 return None
             return self._outcome(stamp, left, right, reason=JOINT_STATE_STALE,

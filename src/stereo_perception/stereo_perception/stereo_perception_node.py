@@ -15,7 +15,7 @@ message conversion and throttled warnings. Topics (``interfaces.md``):
 stereo pair and one per dropped image. Its values: ``outcome`` (``ok`` or the drop reason:
 ``left_only``, ``right_only``, ``not_seen``, ``at_image_border``, ``no_joint_state``,
 ``joint_state_stale``, ``joint_state_gap``, ``image_older_than_joint_buffer``,
-``behind_camera``, ``reprojection_error``, ``degenerate``, ``no_camera_info``,
+``too_many_pairs_waiting``, ``behind_camera``, ``reprojection_error``, ``degenerate``, ``no_camera_info``,
 ``size_mismatch``, ``encoding``, ``bad_image``, ``bad_stamp``) and, when a triangulation was
 tried, ``reprojection_error_left`` / ``_right`` (px), ``depth_left`` / ``_right`` (m) and
 ``joint_sample_gap`` (s between the joint states interpolated). Once ``joint_states`` carried
