@@ -11,7 +11,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 import numpy as np
 import pytest
 from sensor_msgs.msg import JointState
-from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from support.rosgraph import NodeProcess, new_domain_id, Probe, set_parameters, wait_for
 
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
@@ -282,6 +282,14 @@ def test_invalid_joint_names_are_refused_at_start_up(names, why):
     out = proc.log_path.read_text(errors='replace')
     assert code == 2, out
     assert "parameter 'joint_names'" in out and why in out, out
+
+
+def test_a_parameter_change_at_run_time_is_refused_not_ignored(graph):
+    probe, node, _, _ = graph
+    results = set_parameters(probe, 'head_state_publisher', frame_id='odom',
+                             max_axis_gap=0.5)
+    assert [r.successful for r in results] == [False, False]
+    assert all('read-only' in r.reason for r in results), [r.reason for r in results]
 
 
 def test_an_invalid_parameter_is_refused_at_start_up():

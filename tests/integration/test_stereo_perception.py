@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from support.rosgraph import NodeProcess, new_domain_id, Probe, set_parameters, wait_for
 
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS, WHEEL_JOINTS
 from head_kinematics.robot_model import HeadModel
@@ -373,6 +373,14 @@ def test_a_head_joint_whose_broadcaster_stopped_makes_the_images_stale(rig):
     assert status['message'].endswith('of neck_pan, neck_tilt'), status['message']
     assert rig.at(rig.point, t) == []
     triangulated(rig, Q, BOTH)
+
+
+def test_a_parameter_change_at_run_time_is_refused_not_ignored(rig):
+    results = set_parameters(rig.probe, 'stereo_perception', detector='foo',
+                             max_joint_lag=0.2)
+    assert [r.successful for r in results] == [False, False]
+    assert all('read-only' in r.reason for r in results), [r.reason for r in results]
+    triangulated(rig, Q, BOTH)      # still working with what it started with
 
 
 def test_drop_warnings_name_their_reason(rig):

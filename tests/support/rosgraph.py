@@ -297,3 +297,22 @@ def wait_for(predicate, timeout, what='condition', period=0.02):
     if predicate():
         return
     raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
+
+
+def parameter_value(value):
+    """An rcl_interfaces ParameterValue of a Python bool, int, float, str or list of them."""
+    from rcl_interfaces.msg import ParameterValue
+    from rclpy.parameter import Parameter
+    return Parameter('value', value=value).get_parameter_value() if value is not None else \
+        ParameterValue()
+
+
+def set_parameters(probe, node, **values):
+    """Set parameters of ``node`` (its name, relative to the probe's namespace) through its
+    set_parameters service; the SetParameters results, in the order given."""
+    from rcl_interfaces.msg import Parameter
+    from rcl_interfaces.srv import SetParameters
+    client = probe.client(SetParameters, f'{node}/set_parameters')
+    request = SetParameters.Request(parameters=[
+        Parameter(name=name, value=parameter_value(value)) for name, value in values.items()])
+    return list(probe.call(client, request).results)

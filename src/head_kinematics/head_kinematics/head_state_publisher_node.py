@@ -35,23 +35,25 @@ class HeadStatePublisher(Node):
         super().__init__('head_state_publisher')
         self.frame_id = declare_parameter(
             self, 'frame_id', 'base_link',
-            'frame of the published poses and fixation point: the robot base frame')
+            'frame of the published poses and fixation point: the robot base frame',
+            read_only=True)
         self.max_distance = declare_parameter(
             self, 'max_fixation_distance', 100.0,
             'farthest fixation point published; nearly parallel axes meet farther than this '
-            'and get none', unit='m', min_value=0.1, max_value=1.0e6)
+            'and get none', unit='m', min_value=0.1, max_value=1.0e6, read_only=True)
         self.max_gap = declare_parameter(
             self, 'max_axis_gap', 0.1,
             'largest distance between skew optical axes for which their closest point still '
-            'counts as the fixation point', unit='m', min_value=1e-6, max_value=10.0)
+            'counts as the fixation point', unit='m', min_value=1e-6, max_value=10.0,
+            read_only=True)
         self.max_age = declare_parameter(
             self, 'max_stamp_age', 5.0,
             'joint states older than this (node clock) are dropped; 0 disables the check',
-            unit='s', min_value=0.0, max_value=3600.0)
+            unit='s', min_value=0.0, max_value=3600.0, read_only=True)
         self.max_future = declare_parameter(
             self, 'max_stamp_future', 0.5,
             'joint states stamped further ahead of the node clock are dropped', unit='s',
-            min_value=0.0, max_value=3600.0)
+            min_value=0.0, max_value=3600.0, read_only=True)
         self.max_past = self.max_age if self.max_age > 0.0 else float('inf')
         self.joint_reader = declare_joint_names(self)
         self.joints = JointTracker(HEAD_JOINTS, timeout=self.max_past)

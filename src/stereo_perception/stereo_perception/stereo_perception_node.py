@@ -15,8 +15,9 @@ message conversion and throttled warnings. Topics (``interfaces.md``):
 stereo pair and one per dropped image. Its values: ``outcome`` (``ok`` or the drop reason:
 ``left_only``, ``right_only``, ``not_seen``, ``at_image_border``, ``no_joint_state``,
 ``joint_state_stale``, ``joint_state_gap``, ``image_older_than_joint_buffer``,
-``too_many_pairs_waiting``, ``behind_camera``, ``reprojection_error``, ``degenerate``, ``no_camera_info``,
-``size_mismatch``, ``encoding``, ``bad_image``, ``bad_stamp``) and, when a triangulation was
+``too_many_pairs_waiting``, ``behind_camera``, ``reprojection_error``, ``degenerate``,
+``no_camera_info``, ``size_mismatch``, ``encoding``, ``bad_image``, ``bad_stamp``) and, when a
+triangulation was
 tried, ``reprojection_error_left`` / ``_right`` (px), ``depth_left`` / ``_right`` (m) and
 ``joint_sample_gap`` (s between the joint states interpolated). Once ``joint_states`` carried
 joints other than the eight of ``joint_names``, ``unknown_joints`` lists them with the number
@@ -99,7 +100,9 @@ class StereoPerceptionNode(Node):
             f'{list(p["joint_offsets"])} rad')
 
     def _declare_parameters(self):
-        d = lambda *a, **k: declare_parameter(self, *a, **k)  # noqa: E731
+        # Read once at start-up: a change at run time is refused as read-only, not accepted
+        # and ignored.
+        d = lambda *a, **k: declare_parameter(self, *a, read_only=True, **k)  # noqa: E731
         p = {}
         p['detector'] = d('detector', 'color_blob', 'Target detector', choices=tuple(DETECTORS))
         p['hue_min'] = d('hue_min', 340.0, 'color_blob: lower hue bound; above hue_max the '
