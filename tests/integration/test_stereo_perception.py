@@ -124,13 +124,13 @@ class Rig:
             msg.effort = [math.nan] * len(msg.name)
             self.joints.publish(msg)
 
-    def camera_info(self, t, k=None):
+    def camera_info(self, t, k=None, model='plumb_bob', d=(0.0,) * 5):
         for s in SIDES:
-            msg = CameraInfo(width=400, height=300, distortion_model='plumb_bob')
+            msg = CameraInfo(width=400, height=300, distortion_model=model)
             msg.header.stamp = sec_to_stamp(t)
             msg.header.frame_id = MODEL.camera[s].frame
             msg.k = [float(v) for v in (MODEL.K[s].ravel() if k is None else k)]
-            msg.d = [0.0] * 5
+            msg.d = [float(v) for v in d]
             self.infos[s].publish(msg)
 
     def render(self, q, point):
@@ -291,6 +291,16 @@ def test_invalid_camera_info_is_dropped_and_the_last_valid_one_kept(rig):
     wait_for(lambda: rig.at(rig.point, t), 5.0, 'target/point')
     msg = rig.at(rig.point, t)[0]
     assert np.linalg.norm(np.array([msg.point.x, msg.point.y, msg.point.z]) - BOTH) < 0.01
+
+
+def test_an_unsupported_distortion_model_is_refused_by_name(rig):
+    t = rig.advance()
+    rig.camera_info(t, model='equidistant', d=(0.1, 0.01, 0.0, 0.0))
+    wait_for(lambda: "distortion model 'equidistant' is not supported" in rig.node.output(),
+             5.0, 'camera_info warning')
+    # The last valid intrinsics stay in use.
+    rig.publish_images(t, rig.render(Q, BOTH))
+    rig.wait_outcome(t, 'ok')
 
 
 def test_images_much_newer_than_the_joint_states_are_dropped_as_stale(rig):

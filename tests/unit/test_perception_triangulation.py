@@ -119,6 +119,29 @@ def test_distorted_camera_pixels_are_undistorted_first():
     np.testing.assert_allclose(tri.point, sc.point, atol=1e-5)
 
 
+def test_rational_polynomial_pixels_are_undistorted_too():
+    D = np.array([-0.3, 0.1, 0.001, -0.002, 0.01, 0.05, -0.02, 0.01])
+    cam = Intrinsics.from_values(MODEL.K['left'].ravel(), D, 400, 300, 'rational_polynomial')
+    xy_true = np.array([-0.25, 0.18])
+    uv, _ = cv2.projectPoints(np.array([[xy_true[0], xy_true[1], 1.0]]), np.zeros(3),
+                              np.zeros(3), cam.K, D)
+    np.testing.assert_allclose(normalized_from_pixel(uv.reshape(2), cam), xy_true, atol=1e-6)
+
+
+@pytest.mark.parametrize('model, d, match', [
+    ('equidistant', [0.1, 0.01, 0.0, 0.0], "'equidistant' is not supported"),
+    ('fisheye', [0.1, 0.0, 0.0, 0.0], "'fisheye' is not supported"),
+    ('plumb_bob', [0.1] * 8, '8 distortion coefficients for plumb_bob'),
+    ('rational_polynomial', [0.1] * 5, '5 distortion coefficients for rational_polynomial'),
+])
+def test_other_distortion_models_are_refused_by_name(model, d, match):
+    with pytest.raises(ValueError, match=match):
+        Intrinsics.from_values(MODEL.K['left'].ravel(), d, 400, 300, model)
+    # Without distortion the model does not matter: there is nothing to undistort.
+    assert not Intrinsics.from_values(MODEL.K['left'].ravel(), [0.0] * 4, 400, 300,
+                                      model).distorted
+
+
 def test_projection_helpers_round_trip():
     uv = np.array([123.4, 56.7])
     np.testing.assert_allclose(pixel_from_normalized(normalized_from_pixel(uv, CAM['left']),

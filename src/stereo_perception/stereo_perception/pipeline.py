@@ -247,11 +247,12 @@ class StereoPerception:
 
     # -- inputs ------------------------------------------------------------------------------
 
-    def set_camera_info(self, side, k, d, width, height):
-        """Store one camera's intrinsics (K row-major 9, D, size px); ``ValueError`` if bad."""
+    def set_camera_info(self, side, k, d, width, height, distortion_model='plumb_bob'):
+        """Store one camera's intrinsics (K row-major 9, D of ``distortion_model``, size px);
+        ``ValueError`` if bad (an unsupported distortion model included)."""
         if side not in SIDES:
             raise ValueError(f'side must be one of {SIDES}, got {side!r}')
-        self.intrinsics[side] = Intrinsics.from_values(k, d, width, height)
+        self.intrinsics[side] = Intrinsics.from_values(k, d, width, height, distortion_model)
 
     def image_problem(self, side, width, height, encoding):
         """``(reason, message)`` if an image of this size and encoding cannot be used, else

@@ -198,7 +198,8 @@ class StereoPerceptionNode(Node):
 
     def _on_camera_info(self, side, msg):
         try:
-            self._perception.set_camera_info(side, msg.k, msg.d, msg.width, msg.height)
+            self._perception.set_camera_info(side, msg.k, msg.d, msg.width, msg.height,
+                                             msg.distortion_model)
         except ValueError as exc:
             # The last valid intrinsics stay: a garbled message says nothing about the lens.
             self._warn('bad_camera_info', f'{side} camera_info: {exc}')

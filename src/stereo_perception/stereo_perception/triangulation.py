@@ -33,10 +33,16 @@ __all__ = [
     'project_point',
     'reprojection_errors',
     'triangulate',
+    'DISTORTION_MODELS',
     'BEHIND_CAMERA',
     'REPROJECTION',
     'DEGENERATE',
 ]
+
+#: Distortion models of sensor_msgs/CameraInfo this module undistorts, with their numbers of
+#: coefficients (plumb_bob: k1 k2 p1 p2 [k3]; rational_polynomial: k1 k2 p1 p2 k3 k4 k5 k6), as
+#: OpenCV's undistortPoints takes them.
+DISTORTION_MODELS = {'plumb_bob': (4, 5), 'rational_polynomial': (8,)}
 
 BEHIND_CAMERA = 'behind_camera'
 REPROJECTION = 'reprojection_error'
@@ -45,8 +51,9 @@ DEGENERATE = 'degenerate'
 
 @dataclass(frozen=True)
 class Intrinsics:
-    """A pinhole camera: ``K`` (3 x 3, px), distortion ``D`` (plumb_bob k1 k2 p1 p2 k3, or
-    empty), image ``width`` and ``height`` (px)."""
+    """A pinhole camera: ``K`` (3 x 3, px), distortion ``D`` (OpenCV's order: plumb_bob
+    k1 k2 p1 p2 k3, rational_polynomial k1 k2 p1 p2 k3 k4 k5 k6; or empty), image ``width`` and
+    ``height`` (px)."""
 
     K: np.ndarray
     D: np.ndarray
@@ -54,11 +61,15 @@ class Intrinsics:
     height: int
 
     @classmethod
-    def from_values(cls, k, d, width, height):
-        """Checked intrinsics from a row-major 9-vector ``k``, distortion ``d`` and size (px).
+    def from_values(cls, k, d, width, height, distortion_model='plumb_bob'):
+        """Checked intrinsics from a row-major 9-vector ``k``, distortion ``d`` of
+        ``distortion_model`` and size (px).
 
         Raises ``ValueError`` saying what is wrong: K not finite, focal lengths not positive,
-        K not a pinhole matrix, distortion not finite, size not positive.
+        K not a pinhole matrix, distortion not finite, a distortion model other than those of
+        :data:`DISTORTION_MODELS` (named), a coefficient count unlike the model's, size not
+        positive. No coefficients, or all zero, is a camera without distortion whatever the
+        model says.
         """
         K = np.asarray(k, dtype=float).reshape(-1)
         if K.shape != (9,):
@@ -73,8 +84,14 @@ class Intrinsics:
         D = np.asarray(d, dtype=float).reshape(-1)
         if not np.all(np.isfinite(D)):
             raise ValueError('distortion coefficients are not finite')
-        if D.size not in (0, 4, 5, 8, 12, 14):
-            raise ValueError(f'{D.size} distortion coefficients; expected 0, 4, 5, 8, 12 or 14')
+        if D.size and np.any(D != 0.0):
+            sizes = DISTORTION_MODELS.get(distortion_model)
+            if sizes is None:
+                raise ValueError(f'distortion model {distortion_model!r} is not supported '
+                                 f'(one of {", ".join(DISTORTION_MODELS)})')
+            if D.size not in sizes:
+                raise ValueError(f'{D.size} distortion coefficients for {distortion_model}; '
+                                 f'expected {" or ".join(str(n) for n in sizes)}')
         if not (int(width) > 0 and int(height) > 0):
             raise ValueError(f'image size must be positive, got {width} x {height}')
         return cls(K=K, D=D, width=int(width), height=int(height))
