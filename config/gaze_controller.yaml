@@ -61,6 +61,7 @@ gaze_controller:
       face_tolerance: 0.017453292519943295     # [rad] 1 deg: approach drives once facing
       approach_max_yaw: 0.3490658503988659     # [rad] 20 deg per goal while turning (0: none)
       approach_stop_tolerance: 0.01            # [m]
+      approach_max_forward: 2.0                # [m] per goal; a farther target: goals renewed
       eye_head_lead: 0.05                      # [s] eyes solved for the neck this far ahead
     # Strategy virtual_mechanism (paper 001, gaze_math.md B): both eyes' virtual links on the
     # target, weighted pseudo-inverse over the branching tree, a secondary task in the null
@@ -92,5 +93,6 @@ gaze_controller:
       face_tolerance: 0.017453292519943295   # [rad] 1 deg: approach drives once facing
       approach_max_yaw: 0.3490658503988659   # [rad] 20 deg per goal while turning (0: none)
       approach_stop_tolerance: 0.01          # [m]
+      approach_max_forward: 2.0              # [m] per goal; a farther target: goals renewed
       resync_threshold: 0.15           # [rad] command lead over the measured joints
       joint_offsets: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # [rad] deliberate model error (control)

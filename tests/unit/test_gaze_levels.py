@@ -215,6 +215,30 @@ def test_every_parameter_has_a_documented_range():
 
 # -- approach ----------------------------------------------------------------------------------
 
+def test_a_far_target_is_approached_in_goals_the_driver_accepts():
+    # 12 m away (a far point: its 3D estimate may be farther still); base_driver refuses goals
+    # beyond its max_goal_distance (5 m), so every goal asks at most approach_max_forward and
+    # the goals are renewed as the robot drives, until it stops short of the target.
+    s = strategy(approach_distance=0.6)
+    limit = DEFAULTS['hierarchy.approach_max_forward']
+    assert limit <= 5.0
+    q = np.zeros(6)
+    s.reset(q)
+    world = target(0.0, distance=12.0)
+    x, forwards = 0.0, []
+    for _ in range(3000):
+        point = np.array([world[0] - x, world[1], world[2]])
+        cmd = run(s, point, q, mode='approach')
+        q = cmd.head
+        forwards.append(cmd.base_forward)
+        x += min(cmd.base_forward, 0.03)
+        if cmd.base_forward == 0.0 and x > 1.0:
+            break
+    assert max(forwards) == pytest.approx(limit)
+    assert world[0] - x == pytest.approx(0.6, abs=DEFAULTS['hierarchy.approach_stop_tolerance']
+                                         + 1e-9)
+
+
 def test_approach_faces_first_then_drives_and_stops_short():
     """Closed loop with ideal actuation: base goals executed at once, head as commanded."""
     s = strategy(approach_distance=0.6)

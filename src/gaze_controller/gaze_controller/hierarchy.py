@@ -183,6 +183,7 @@ class HierarchyParams:
         self.face_tolerance = float(g[p + 'face_tolerance'])
         self.approach_max_yaw = float(g[p + 'approach_max_yaw'])
         self.stop_tolerance = float(g[p + 'approach_stop_tolerance'])
+        self.approach_max_forward = float(g[p + 'approach_max_forward'])
         self.eye_head_lead = float(g[p + 'eye_head_lead'])
         self.eye_policy = str(params.get('eye_policy', 'symmetric'))
         self.approach_distance = float(params.get('approach_distance', 0.6))
@@ -289,7 +290,7 @@ class HierarchyStrategy(GazeStrategy):
         self._heading = 0.0
         self._turn_ref = None
         self._phases = ApproachPhases(self.cfg.face_tolerance, self.cfg.stop_tolerance,
-                                      self.cfg.approach_max_yaw)
+                                      self.cfg.approach_max_yaw, self.cfg.approach_max_forward)
         self._mode = None
         self._eye_ref = (0.0, 0.0)
         self._neck_speed = (float(model.max_velocity[0]), float(model.max_velocity[1]))

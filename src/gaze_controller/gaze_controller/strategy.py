@@ -189,6 +189,10 @@ def approach_parameters(prefix):
                       'follow (0: no limit)', 'rad', 0.0, 3.2),
         ParameterSpec(prefix + 'approach_stop_tolerance', 0.01, 'approach: remaining distance '
                       'below which the robot counts as arrived and holds', 'm', 0.0, 0.2),
+        ParameterSpec(prefix + 'approach_max_forward', 2.0, 'approach: longest drive per goal '
+                      "(within base_driver's max_goal_distance); a farther target is approached "
+                      'in goals of this length, renewed every cycle as the robot drives, so the '
+                      'base cruises on', 'm', 0.1, 5.0),
     )
 
 
@@ -198,9 +202,10 @@ class ApproachPhases:
     ``turn`` until the robot faces the target (``facing``: its bearing, and whatever else the
     strategy requires, within ``face_tolerance``) and the base has stopped turning: the goal
     is the bearing, at most ``max_yaw`` per goal. Then ``drive`` straight the remaining
-    distance, back to ``turn`` if the bearing grows past ``REFACE_FACTOR`` times the
-    tolerance. ``arrived`` once the remaining distance is within ``stop_tolerance``: a zero
-    goal, kept until :meth:`reset` (a new approach).
+    distance, at most ``max_forward`` per goal (a goal the base driver accepts; renewed every
+    cycle, it moves ahead with the robot), back to ``turn`` if the bearing grows past
+    ``REFACE_FACTOR`` times the tolerance. ``arrived`` once the remaining distance is within
+    ``stop_tolerance``: a zero goal, kept until :meth:`reset` (a new approach).
     """
 
     #: Base yaw rate (rad/s) below which the base counts as no longer turning.
@@ -208,10 +213,11 @@ class ApproachPhases:
     #: A driving robot turns again when the bearing exceeds this many face tolerances.
     REFACE_FACTOR = 3.0
 
-    def __init__(self, face_tolerance, stop_tolerance, max_yaw=0.0):
+    def __init__(self, face_tolerance, stop_tolerance, max_yaw=0.0, max_forward=math.inf):
         self.face_tolerance = float(face_tolerance)
         self.stop_tolerance = float(stop_tolerance)
         self.max_yaw = float(max_yaw)
+        self.max_forward = float(max_forward)
         self.phase = 'turn'
 
     @classmethod
@@ -220,7 +226,7 @@ class ApproachPhases:
         value = {spec.name[len(prefix):]: float(params.get(spec.name, spec.default))
                  for spec in approach_parameters(prefix)}
         return cls(value['face_tolerance'], value['approach_stop_tolerance'],
-                   value['approach_max_yaw'])
+                   value['approach_max_yaw'], value['approach_max_forward'])
 
     def reset(self):
         """Start over: turn first."""
@@ -250,7 +256,7 @@ class ApproachPhases:
                 yaw = max(-self.max_yaw, min(self.max_yaw, yaw))
             return self.phase, yaw, 0.0
         if self.phase == 'drive':
-            return self.phase, 0.0, remaining
+            return self.phase, 0.0, min(remaining, self.max_forward)
         return self.phase, 0.0, 0.0
 
 
