@@ -61,9 +61,7 @@ class GazeControllerNode(Node):
         strategies = load_strategies()
         self._specs = {}
         self._rules = {}
-        # One kind of problem is the text before its first colon.
-        self._warnings = ThrottledWarnings(self.get_logger(), _THROTTLE,
-                                           kind_of=lambda text: text.split(':', 1)[0])
+        self._warnings = ThrottledWarnings(self.get_logger(), _THROTTLE)
         params = {
             'mode': self._declare('mode', 'track', 'track: in-situ tracking (the base only '
                                   'rotates); approach: face the target, drive, stop '

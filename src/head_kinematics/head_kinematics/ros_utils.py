@@ -7,6 +7,7 @@ not, so they stay usable from plain Python.
 import array
 import math
 import os
+import re
 import signal
 import sys
 import time
@@ -43,6 +44,7 @@ __all__ = [
     'pose_stamped_from_transform',
     'point_stamped',
     'ThrottledWarnings',
+    'warning_kind',
     'EXECUTOR_ENV_VAR',
     'make_executor',
     'run_node',
@@ -339,29 +341,41 @@ def point_stamped(point, stamp, frame_id):
     return msg
 
 
+def warning_kind(text):
+    """The kind of a warning text: its subject before the first colon ('goal dropped' of
+    'goal dropped: frame_id 'map' ...'), with quoted names and numbers made alike, so that a
+    flood whose names, frames or values vary is still one kind."""
+    head = text.split(':', 1)[0]
+    return re.sub(r"'[^']*'|\"[^\"]*\"|[-+]?[0-9][0-9.e+-]*", '#', head)
+
+
 class ThrottledWarnings:
     """Warnings throttled per kind of problem rather than per call site (as rclpy's
     ``throttle_duration_sec`` is), so that one flood of bad input does not hide another.
 
-    ``kind_of(text)`` names the kind of a warning (the text itself by default); ``warn`` may
-    also be given the kind and the period (s) explicitly.
+    ``kind_of(text)`` names the kind of a warning (:func:`warning_kind` by default); ``warn``
+    may also be given the kind and the period (s) explicitly. At most ``max_kinds`` kinds are
+    told apart; further ones share one throttle.
     """
 
-    def __init__(self, logger, period=2.0, kind_of=None, max_kinds=1000):
+    #: The kind that kinds beyond ``max_kinds`` share.
+    OVERFLOW = object()
+
+    def __init__(self, logger, period=2.0, kind_of=None, max_kinds=256):
         self._logger = logger
         self._period = period
-        self._kind_of = kind_of or (lambda text: text)
+        self._kind_of = kind_of or warning_kind
         self._max_kinds = max_kinds
         self._last = {}
 
     def warn(self, text, kind=None, period=None):
         """Log ``text`` as a warning unless its kind was logged less than ``period`` s ago."""
         kind = self._kind_of(text) if kind is None else kind
+        if kind not in self._last and len(self._last) >= self._max_kinds:
+            kind = self.OVERFLOW
         period = self._period if period is None else period
         now = time.monotonic()
         if now - self._last.get(kind, -math.inf) >= period:
-            if len(self._last) > self._max_kinds:  # a flood of distinct kinds: start afresh
-                self._last.clear()
             self._last[kind] = now
             self._logger.warning(text)
 
