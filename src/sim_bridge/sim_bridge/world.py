@@ -222,6 +222,9 @@ class SimWorld:
         self._head_q = np.zeros(6)
         self._head_qd = np.zeros(6)
         self._servo.reset()
+        if getattr(self, '_hold_constraint', None) is not None:
+            c.removeConstraint(self._hold_constraint)
+        self._hold_constraint = None
         self._wheels_held = False
         self._servo_restart = False
         self._apply_head()
@@ -308,8 +311,27 @@ class SimWorld:
         self._servo.set_reference(positions, velocities)
 
     def hold_wheels(self, held):
-        """Block both wheels (``held`` true) as an obstacle or a hand would, or let them go."""
-        self._wheels_held = bool(held)
+        """Hold the robot (``held`` true) as an obstacle or a hand would: the base cannot move
+        and its wheels cannot turn, whatever the motors do; or let it go.
+
+        Locked wheels alone would not stop the base: it would tip onto its frictionless casters
+        and glide on.
+        """
+        held = bool(held)
+        if held and self._hold_constraint is None:
+            xyz, quat = pybullet.getBasePositionAndOrientation(self._robot,
+                                                               physicsClientId=self._cid)
+            pybullet.resetBaseVelocity(self._robot, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                                       physicsClientId=self._cid)
+            self._hold_constraint = pybullet.createConstraint(
+                self._robot, -1, -1, -1, pybullet.JOINT_FIXED, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                xyz, childFrameOrientation=quat, physicsClientId=self._cid)
+            pybullet.changeConstraint(self._hold_constraint, maxForce=1.0e5,
+                                      physicsClientId=self._cid)
+        elif not held and self._hold_constraint is not None:
+            pybullet.removeConstraint(self._hold_constraint, physicsClientId=self._cid)
+            self._hold_constraint = None
+        self._wheels_held = held
 
     @property
     def wheels_held(self):
