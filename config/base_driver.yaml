@@ -1,4 +1,5 @@
-# base_driver: base goals and cmd_vel to absolute wheel set-points; wheel joint_states to odom.
+# base_driver: base goals and cmd_vel to wheel trajectories (absolute angles, each message
+# running on to a stop); wheel joint_states to odom.
 # Wheel geometry and servo limits come from config/robot.yaml (never repeated here); the speed
 # and acceleration limits below must fit them (the node refuses to start otherwise).
 # max_linear_velocity defaults to what the wheels allow (0.9975 m/s on the reference robot) and
@@ -10,7 +11,8 @@ base_driver:
     use_sim_time: true
     base_frame: base_link         # goals must be stamped in it; odom's child frame
     odom_frame: odom
-    use_stamped_cmd_vel: false    # true: cmd_vel is geometry_msgs/TwistStamped
+    use_stamped_cmd_vel: true     # cmd_vel is geometry_msgs/TwistStamped (as Jazzy's
+                                  # diff_drive_controller); false: geometry_msgs/Twist
     command_rate: 50.0            # Hz, wheel_controller/joint_trajectory set-points
     linear_acceleration: 1.0      # m/s^2, goals and cmd_vel
     max_yaw_rate: 1.5             # rad/s (86 deg/s)
@@ -30,5 +32,13 @@ base_driver:
     goal_rate_window: 0.3         # s of resent turn goals fitted to follow a moving heading
     goal_rate_tolerance: 0.005    # rad RMS scatter allowed about that line
     goal_stream_timeout: 0.3      # s without a goal: tracking ends, the base brakes
+    max_following_error: 0.15     # rad, commanded minus measured wheel angle: beyond it the
+                                  # plan restarts from the measured wheels (warned)
     odom_wheel_variance: 0.0001   # m^2 per metre a wheel rolls (1 cm over 1 m)
     odom_wheel_velocity_stddev: 0.05  # rad/s
+    # The robot's name of each joint in joint_states (as in its URDF), in this order: neck_pan,
+    # neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan, right_eye_tilt, left_wheel,
+    # right_wheel (8 distinct names; read only).
+    # Other joints are ignored (logged once per name).
+    joint_names: [neck_pan, neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan,
+                  right_eye_tilt, left_wheel, right_wheel]

@@ -10,7 +10,7 @@ import math
 import time
 
 from base_driver.diff_drive import default_stop_deceleration
-from geometry_msgs.msg import PoseStamped, Twist
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from head_kinematics.description import ALL_JOINTS, load_description, WHEEL_JOINTS
 from head_kinematics.ros_utils import sec_to_stamp, stamp_to_sec
 from nav_msgs.msg import Odometry
@@ -66,7 +66,7 @@ class Rig:
         self.joints = p.recorder(JointState, 'joint_states', keep=3000)
         self.clock = p.recorder(Clock, 'clock', keep=10)
         self.goal_pub = p.publisher(PoseStamped, 'base_driver/goal')
-        self.cmd_pub = p.publisher(Twist, 'cmd_vel')
+        self.cmd_pub = p.publisher(TwistStamped, 'cmd_vel')
         self.joint_pub = p.publisher(JointState, 'joint_states')
         for rec in (self.truth, self.odom, self.commands):
             p.wait_for_publishers(rec, timeout=30.0)
@@ -250,9 +250,10 @@ def test_bad_goal_leaves_the_robot_still(rig, kind):
 
 @pytest.mark.parametrize('value', [math.nan, math.inf])
 def test_bad_cmd_vel_leaves_the_robot_still(rig, value):
-    msg = Twist()
-    msg.linear.x = 0.3
-    msg.angular.z = value
+    msg = TwistStamped()            # zero stamp: now
+    msg.header.frame_id = 'base_link'
+    msg.twist.linear.x = 0.3
+    msg.twist.angular.z = value
     assert_nothing_moves(rig, lambda: rig.cmd_pub.publish(msg), 'cmd_vel dropped: non-finite')
 
 
@@ -267,8 +268,9 @@ def test_bad_joint_states_leave_the_robot_still(rig, kind):
         msg.position[6] = math.nan
         reason = 'non-finite position'
     elif kind == 'unknown joint':
-        msg.name[7] = 'third_wheel'
-        reason = 'unknown joint names'
+        # Joints of some other robot part: ignored (logged once), whatever their values.
+        msg.name, msg.position, msg.velocity = ['third_wheel', 'caster'], [5.0, 5.0], []
+        reason = "ignoring joint 'third_wheel'"
     else:
         msg.position = [0.0] * 7
         reason = '7 positions for 8 names'
@@ -380,12 +382,14 @@ def test_cmd_vel_then_silence_stops_the_robot(rig):
     rim_acceleration = BASE.wheel_max_acceleration * 0.5 * BASE.wheel_diameter
     stop_time = speed / STOP_DECELERATION
     rig.wait_still()
-    msg = Twist()
-    msg.linear.x = speed
+    msg = TwistStamped()
+    msg.header.frame_id = 'base_link'
+    msg.twist.linear.x = speed
     end = rig.now() + 1.5      # sim time: long enough to reach the speed
     while rig.now() < end:
+        msg.header.stamp = rig.clock.last().clock
         rig.cmd_pub.publish(msg)
-        last = stamp_to_sec(rig.clock.last().clock)
+        last = stamp_to_sec(msg.header.stamp)
         time.sleep(0.05)
     rig.wait_sim(2.0)
     poses = rig.truth.snapshot()[-1500:]
@@ -393,8 +397,7 @@ def test_cmd_vel_then_silence_stops_the_robot(rig):
     xy = np.array([(m.pose.position.x, m.pose.position.y) for m in poses])
     v = np.hypot(*np.gradient(xy, t, axis=0).T)
     assert np.interp(last, t, v) == pytest.approx(speed, abs=0.02)   # it did run at 0.5 m/s
-    # The command holds until the stop must begin (counted from its arrival, which is up to
-    # DELIVERY after `last`).
+    # The command holds until the stop must begin (counted from its stamp, `last`).
     brake_at = last + CMD_VEL_TIMEOUT - stop_time
     assert np.interp(brake_at - 0.02, t, v) == pytest.approx(speed, abs=0.02)
     moving = t[(t > last) & (v > 0.01)]

@@ -1,5 +1,6 @@
 """base_driver without the simulator, on wall time: the test plays ideal wheels (joint_states
-echo the commanded set-points), so it can stop them, which the simulator never does.
+report the commanded trajectory as a joint_trajectory_controller samples it), so it can stop
+them, which the simulator never does.
 
 Checks the wheel formulas on the commands themselves, the joint_states watchdog, odometry
 over readings that came while the driver was held up, and the refusal of bad parameters at
@@ -13,7 +14,7 @@ import threading
 
 from base_driver.diff_drive import DiffDrive
 from base_driver.odometry import Odometry as WheelOdometry
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from head_kinematics.description import ALL_JOINTS, load_description
 from head_kinematics.ros_utils import stamp_to_sec
 from nav_msgs.msg import Odometry
@@ -22,6 +23,7 @@ import pytest
 from sensor_msgs.msg import JointState
 from support.groundtruth import pose_to_matrix
 from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from support.trajectory_reference import TrajectoryReference
 from trajectory_msgs.msg import JointTrajectory
 
 pytestmark = pytest.mark.integration
@@ -31,13 +33,16 @@ JOINT_STATE_TIMEOUT = 0.5
 
 
 class Wheels:
-    """joint_states at 100 Hz whose wheel angles are the last commanded set-points, or, while
-    ``script`` is set, ``script(stamp)`` (wheels pushed by something else). ``sent`` lists
-    every reading published, as (stamp s, left rad, right rad)."""
+    """joint_states at 100 Hz whose wheels follow the commanded trajectories exactly (each
+    from the wheels' state at its arrival, as a joint_trajectory_controller samples it), or,
+    while ``script`` is set, are at ``script(stamp)`` (pushed by something else). ``sent``
+    lists every reading published, as (stamp s, left rad, right rad)."""
 
     def __init__(self, probe, start=(1.0, -2.0)):
         self.node = probe.node
         self.positions = list(start)
+        self.velocities = [0.0, 0.0]
+        self.reference = TrajectoryReference(self._now(), start, self.velocities)
         self.feeding = True
         self.script = None
         self.sent = []
@@ -48,9 +53,21 @@ class Wheels:
                                       self._on_command, 10)
         self.node.create_timer(0.01, self._publish)
 
+    def _now(self):
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
     def _on_command(self, msg):
+        now = self._now()
         with self._lock:
-            self.positions = list(msg.points[0].positions)
+            self._follow(now)
+            self.reference = TrajectoryReference(
+                now, self.positions, self.velocities,
+                [(stamp_to_sec(pt.time_from_start), pt.positions, pt.velocities)
+                 for pt in msg.points], stamp=stamp_to_sec(msg.header.stamp))
+
+    def _follow(self, now):
+        positions, velocities = self.reference.sample(now)
+        self.positions, self.velocities = list(positions), list(velocities)
 
     def _publish(self):
         if not self.feeding:
@@ -61,8 +78,12 @@ class Wheels:
         with self._lock:
             if self.script is not None:
                 self.positions = list(self.script(stamp_to_sec(msg.header.stamp)))
-            msg.position = [0.0] * 6 + self.positions
-        msg.velocity = [0.0] * 8
+                self.velocities = [0.0, 0.0]
+                self.reference = TrajectoryReference(0.0, self.positions, self.velocities)
+            else:
+                self._follow(stamp_to_sec(msg.header.stamp))
+            msg.position = [0.0] * 6 + [float(v) for v in self.positions]
+            msg.velocity = [0.0] * 6 + [float(v) for v in self.velocities]
         self.pub.publish(msg)
         self.sent.append((stamp_to_sec(msg.header.stamp), *msg.position[6:]))
 
@@ -115,7 +136,7 @@ def test_holds_the_wheels_where_they_are_at_start(rig):
 
 
 def test_commanded_wheel_angles_follow_the_papers_formulas(rig):
-    _, probe, wheels, goal = rig
+    driver, probe, wheels, goal = rig
     k = BASE.wheel_separation / BASE.wheel_diameter
     start = wait_idle(wheels)
     send_goal(probe, goal, math.radians(90.0), 0.0)
@@ -129,6 +150,8 @@ def test_commanded_wheel_angles_follow_the_papers_formulas(rig):
     straight = 2.0 * 0.5 / BASE.wheel_diameter
     assert driven[0] - turned[0] == pytest.approx(straight, abs=1e-9)
     assert driven[1] - turned[1] == pytest.approx(straight, abs=1e-9)
+    # Wheels that follow the trajectories raise no following alarm.
+    assert 'wheels not following' not in driver.output()
 
 
 def test_watchdog_stops_the_wheels_when_joint_states_stop(rig):
@@ -250,10 +273,10 @@ def test_bad_parameter_is_refused_at_start(name, value):
     assert name in out, out
 
 
-def test_stamped_cmd_vel_by_parameter():
+def test_cmd_vel_is_twist_stamped_by_default():
+    # As Jazzy's diff_drive_controller: geometry_msgs/TwistStamped, its stamp counted.
     domain = new_domain_id()
-    driver = NodeProcess('base_driver', 'base_driver', domain,
-                         params={'use_sim_time': False, 'use_stamped_cmd_vel': True})
+    driver = NodeProcess('base_driver', 'base_driver', domain, params={'use_sim_time': False})
     probe = Probe(domain, name='base_stamped_probe')
     try:
         wheels = Wheels(probe, start=(0.0, 0.0))
@@ -279,6 +302,31 @@ def test_stamped_cmd_vel_by_parameter():
         wait_for(lambda: wheels.setpoints()[0] > 0.05, 5.0, 'the wheels to roll forward')
         left, right = wheels.setpoints()
         assert left == pytest.approx(right)        # straight: linear.x only
+        assert 'cmd_vel as TwistStamped' in driver.output()
+    finally:
+        probe.close()
+        driver.stop()
+
+
+def test_plain_twist_cmd_vel_by_parameter():
+    domain = new_domain_id()
+    driver = NodeProcess('base_driver', 'base_driver', domain,
+                         params={'use_sim_time': False, 'use_stamped_cmd_vel': False})
+    probe = Probe(domain, name='base_twist_probe')
+    try:
+        wheels = Wheels(probe, start=(0.0, 0.0))
+        cmd = probe.publisher(Twist, 'cmd_vel')
+        probe.wait_for_subscribers(cmd, timeout=30.0)
+        wheels.commands.wait(5, timeout=30.0)
+        msg = Twist()
+        msg.angular.z = 0.5
+        for _ in range(10):
+            cmd.publish(msg)
+            wait_for(lambda: True, 0.05)
+        wait_for(lambda: wheels.setpoints()[1] > 0.05, 5.0, 'the wheels to turn left')
+        left, right = wheels.setpoints()
+        assert left == pytest.approx(-right)       # in place: angular.z only
+        assert 'cmd_vel as Twist,' in driver.output()
     finally:
         probe.close()
         driver.stop()

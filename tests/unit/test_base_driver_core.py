@@ -1,18 +1,24 @@
-"""The driver logic against lagging wheels: goals, resends, stops, cmd_vel, bad input, watchdog.
+"""The driver logic against wheels under a trajectory controller: goals, resends, stops,
+cmd_vel, bad input, watchdog.
 
-The wheels here follow the set-points with a first-order lag (time constant 0.1 s), so what
-the driver measures trails what it commands, as on the real servos.
+The wheels here follow the driver's messages as Jazzy's joint_trajectory_controller samples
+them (cubic from the wheels' state at the message's arrival to its first point, cubic between
+points, the last point held), tracking that reference with its velocity fed forward and a
+proportional correction (time constant 20 ms), so what the driver measures trails what it
+commands a little, as on the real servos.
 """
 
 import dataclasses
 import math
 
 from base_driver.diff_drive import DiffDrive, limits_from_base, MotionLimits
-from base_driver.driver import BaseDriverCore, DriverSettings, GOAL, IDLE, parse_goal, STOP
+from base_driver.driver import (BaseDriverCore, BRAKE_SAMPLE, DriverSettings, GOAL, IDLE,
+                               parse_goal, REST_HOLD, STOP)
 from base_driver.odometry import arc_step, quaternion_from_yaw
 from head_kinematics.description import load_description
 import numpy as np
 import pytest
+from support.trajectory_reference import TrajectoryReference
 
 BASE = load_description().base
 DRIVE = DiffDrive.from_base(BASE)
@@ -21,36 +27,74 @@ LIMITS = MotionLimits(BOUNDS['linear_velocity'], 1.0, 1.5, 2.5, BOUNDS['stop_dec
 SETTINGS = DriverSettings()
 TICK = 0.02          # driver period, s
 READING = 0.01       # joint_states period, s
-LAG = 0.1            # wheel time constant, s
+LAG = 0.02           # time constant of the wheels' correction toward the reference, s
+SUBSTEP = 0.001      # s, integration step of the wheels
 
 
 class Rig:
-    """A driver, lagging ideal wheels (no slip) and the true base pose they roll."""
+    """A driver, its wheels under a trajectory controller (no slip) and the true base pose
+    they roll. ``blocked`` wheels do not turn at all; while ``accepting`` is false the
+    controller drops the messages (it stalled); while ``ticking`` is false the driver is dead.
+    ``messages`` lists every tick as (time s, TickOutput, wheel angles rad and rates rad/s
+    then, the commanded wheel angles and rates at the tick)."""
 
     def __init__(self, t0=100.0, settings=SETTINGS):
         self.core = BaseDriverCore(DRIVE, LIMITS, BASE.wheel_max_velocity, settings)
         self.t = t0
-        self.wheels = np.array([3.0, -1.0])      # wheels need not start at zero
-        self.setpoints = self.wheels.copy()
+        self.place(np.array([3.0, -1.0]))        # wheels need not start at zero
         self.pose = (0.0, 0.0, 0.0)
         self.readings = True
+        self.blocked = np.zeros(2, dtype=bool)
+        self.accepting = True
+        self.ticking = True
         self.commands = []
+        self.messages = []
+        self.events = []
         self.run(0.1)
+
+    def place(self, wheels):
+        """The wheels at ``wheels`` (rad), at rest, the controller holding them there."""
+        self.wheels = np.array(wheels, float)
+        self.velocity = np.zeros(2)
+        self.setpoints = self.wheels.copy()
+        self.controller = TrajectoryReference(self.t, self.wheels, self.velocity)
+
+    def receive(self, out):
+        """The driver's message arrives now."""
+        self.controller = TrajectoryReference(self.t, self.wheels, self.velocity,
+                                              out.points)
+        self.setpoints = np.array(out.setpoints)
+
+    def _roll(self):
+        t = self.t
+        for _ in range(int(round(READING / SUBSTEP))):
+            t += SUBSTEP
+            ref, feed_forward = self.controller.sample(t)
+            self.velocity = np.where(self.blocked, 0.0,
+                                     feed_forward + (ref - self.wheels) / LAG)
+            step = self.velocity * SUBSTEP
+            self.pose = arc_step(*self.pose, *DRIVE.body_increments(*step))
+            self.wheels = self.wheels + step
 
     def run(self, duration, every_tick=None):
         for _ in range(int(round(duration / READING))):
-            step = (self.setpoints - self.wheels) * (1.0 - math.exp(-READING / LAG))
-            self.pose = arc_step(*self.pose, *DRIVE.body_increments(*step))
-            self.wheels = self.wheels + step
+            self._roll()
             self.t = round(self.t + READING, 9)
             if self.readings:
-                assert self.core.on_joint_state(self.t, self.t, *self.wheels) is None
-            if round(self.t / TICK, 6).is_integer():
+                assert self.core.on_joint_state(self.t, self.t, *self.wheels,
+                                                *self.velocity) is None
+            if self.ticking and round(self.t / TICK, 6).is_integer():
                 if every_tick:
                     every_tick(self)
                 out = self.core.tick(self.t)
                 if out is not None:
-                    self.setpoints = np.array(out.setpoints)
+                    if self.accepting:
+                        self.receive(out)
+                    self.events += out.events
+                    self.messages.append((
+                        self.t, out, self.wheels.copy(), self.velocity.copy(),
+                        np.array(self.core.setpoints),
+                        np.array(DRIVE.wheel_rates(self.core.linear, self.core.angular))))
                     self.commands.append((self.t, *out.setpoints, self.core.linear,
                                           self.core.angular))
 
@@ -495,12 +539,12 @@ def test_wheel_angle_jump_is_an_encoder_reset_not_motion():
     rig.run(1.0)
     pose = rig.core.odometry.pose
     # The wheels now read zero (a simulator reset puts the robot back with its wheels at 0).
-    rig.wheels = np.zeros(2)
-    rig.setpoints = np.zeros(2)
+    rig.place(np.zeros(2))
     rig.t = round(rig.t + READING, 9)
     assert rig.core.on_joint_state(rig.t, rig.t, 0.0, 0.0) is None
     assert rig.core.odometry.pose == pose                 # odometry did not leap
     out = rig.core.tick(rig.t)
+    rig.receive(out)
     assert any(level == 'warn' and 'jumped' in text for level, text in out.events)
     assert out.setpoints == (0.0, 0.0) and rig.core.mode == IDLE
     rig.run(1.0)
@@ -549,3 +593,283 @@ def test_an_unforeseen_stop_never_sets_a_wheel_back(cause):
     assert rig.core.angular == 0.0 and rig.core.mode == IDLE
     # It held there: the last set-points are the ones published before the stop, or beyond.
     assert np.all(c[-6:, 1:3] == c[-1, 1:3])
+
+
+# -- the wheel trajectories ----------------------------------------------------------------
+
+HORIZON = round(SETTINGS.trajectory_horizon / SETTINGS.command_period)
+TOLERANCE = SETTINGS.max_following_error
+WHEEL_ACCELERATION = BASE.wheel_max_acceleration
+RIM = DRIVE.wheel_radius
+
+
+def busy_rig():
+    """A rig that went through goals, cmd_vel arcs forward and back, a cmd_vel timeout and a
+    stop goal while fast."""
+    rig = Rig()
+    rig.goal(math.radians(-60.0), 0.8)
+    rig.run(3.0)
+
+    def arcs(r):
+        if r.t < rig_t0 + 1.0:
+            r.core.on_cmd_vel(r.t, (0.8, 0.0, 0.0), (0.0, 0.0, 1.0))
+        elif r.t < rig_t0 + 2.0:
+            r.core.on_cmd_vel(r.t, (-0.6, 0.0, 0.0), (0.0, 0.0, -1.2))
+    rig_t0 = rig.t
+    rig.run(3.0, every_tick=arcs)          # the last one times out
+    rig.goal(0.0, 3.0)
+    rig.run(1.5)
+    rig.goal(0.0, 0.0)
+    rig.run(1.0)
+    return rig
+
+
+def test_every_message_runs_on_to_a_stop():
+    rig = busy_rig()
+    moving = 0
+    for _, out, _, _, commanded, rates in rig.messages:
+        times = [t for t, _, _ in out.points]
+        # The commanded state at the tick, then a period on (the set-points), ...
+        assert times[:2] == [0.0, pytest.approx(SETTINGS.command_period, abs=1e-12)]
+        assert out.points[0][1:] == (tuple(commanded), tuple(rates))
+        assert (out.setpoints, out.rates) == out.points[1][1:]
+        assert all(b > a + 1e-6 for a, b in zip(times, times[1:]))      # strictly increasing
+        # ... the planned motion every command period, then the braking tail; at least a
+        # horizon long, so that a message that comes late by less is still taken.
+        planned = [t for t in times if t <= SETTINGS.trajectory_horizon + 1e-9]
+        assert all(round(t / TICK, 9).is_integer() for t in planned)
+        assert times[-1] >= SETTINGS.trajectory_horizon - 1e-9
+        assert out.points[-1][2] == (0.0, 0.0)                           # ends at rest
+        assert all(math.isfinite(v) for _, p, r in out.points for v in (*p, *r))
+        moving += out.rates != (0.0, 0.0)
+    assert moving > 200
+    # At rest: the wheels held, now, a period ahead and to REST_HOLD (so that it is still
+    # taken however late it comes until then).
+    assert rig.core.mode == IDLE
+    last = rig.messages[-1][1]
+    assert [t for t, _, _ in last.points] == pytest.approx([0.0, TICK, REST_HOLD])
+    assert all(p == last.setpoints and v == (0.0, 0.0) for _, p, v in last.points)
+
+
+def test_the_points_are_the_planned_motion():
+    # Nothing new comes while a goal runs: each message's points over the horizon are where
+    # the later ticks command the wheels, at the rates they command there.
+    rig = Rig()
+    rig.goal(math.radians(40.0), 0.6)
+    start = rig.t
+    rig.run(3.0)
+    plan = {round(t, 6): (wheels, rates) for t, _, _, _, wheels, rates in rig.messages}
+    compared = 0
+    for t, out, *_ in rig.messages:
+        if t <= start:         # sent before the goal came
+            continue
+        for tfs, positions, rates in out.points[:HORIZON + 1]:
+            later = plan.get(round(t + tfs, 6))
+            if later is not None:
+                assert positions == pytest.approx(tuple(later[0]), abs=1e-9)
+                assert rates == pytest.approx(tuple(later[1]), abs=1e-9)
+                compared += 1
+    assert compared > 5 * 100
+
+
+def test_the_first_point_continues_the_motion():
+    rig = busy_rig()
+    for _, out, _, _, wheels, rates in rig.messages:
+        first_rates = np.array(out.rates)
+        assert np.all(np.abs(first_rates - rates) <= WHEEL_ACCELERATION * TICK + 1e-9)
+        # Where the commanded motion goes in a period from there, not elsewhere.
+        bound = (np.maximum(np.abs(rates), np.abs(first_rates)) +
+                 WHEEL_ACCELERATION * TICK) * TICK
+        assert np.all(np.abs(np.array(out.setpoints) - wheels) <= bound)
+
+
+def test_no_point_asks_more_than_the_wheels_can():
+    rig = busy_rig()
+    for _, out, *_ in rig.messages:
+        knots = [(t, np.array(p), np.array(r)) for t, p, r in out.points]
+        for (t0, _, r0), (t1, _, r1) in zip(knots, knots[1:]):
+            assert np.all(np.abs(r1 - r0) <= WHEEL_ACCELERATION * (t1 - t0) * (1 + 1e-9))
+            assert np.all(np.abs(r1) <= BASE.wheel_max_velocity * (1 + 1e-9))
+
+
+@pytest.mark.parametrize('linear, angular', [(1.0, 0.0), (0.3, 1.2)],
+                         ids=['straight at full speed', 'arc'])
+def test_the_braking_tail_stops_at_stop_deceleration(linear, angular):
+    rig = Rig()
+    rig.run(1.5, every_tick=lambda r: r.core.on_cmd_vel(r.t, (linear, 0.0, 0.0),
+                                                        (0.0, 0.0, angular)))
+    t, out, wheels, *_ = rig.messages[-1]
+    lin, ang = rig.core.velocity_target
+    assert rig.core.linear == pytest.approx(lin) and rig.core.angular == pytest.approx(ang)
+    cruise = np.array(DRIVE.wheel_rates(lin, ang))
+    assert len(out.points) > HORIZON + 1
+    assert np.allclose(out.points[HORIZON][2], cruise)          # the plan runs the horizon
+    tail = out.points[HORIZON:]
+    times = np.array([p[0] for p in tail])
+    positions = np.array([p[1] for p in tail])
+    rates = np.array([p[2] for p in tail])
+    assert np.all(np.diff(times) <= BRAKE_SAMPLE + 1e-9)
+    # Both wheels brake in proportion, the faster rim at stop_deceleration, to rest.
+    rim_deceleration = -np.diff(rates, axis=0) * RIM / np.diff(times)[:, None]
+    faster = np.argmax(np.abs(cruise))
+    assert np.all(rim_deceleration[:, faster] * np.sign(cruise[faster]) ==
+                  pytest.approx(LIMITS.stop_deceleration))
+    duration = abs(cruise[faster]) * RIM / LIMITS.stop_deceleration
+    assert times[-1] - times[0] == pytest.approx(duration)
+    assert positions[-1] - positions[0] == pytest.approx(0.5 * cruise * duration)
+    if angular == 0.0:
+        # A dead driver: from the message's tick the rims roll under 0.3 m to rest.
+        assert lin == pytest.approx(BOUNDS['linear_velocity'])
+        assert np.all((positions[-1] - wheels) * RIM < 0.3)
+
+
+def test_a_driver_that_dies_leaves_the_base_at_rest_where_its_last_message_ends():
+    rig = Rig()
+    rig.run(1.5, every_tick=lambda r: r.core.on_cmd_vel(r.t, (1.0, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    last = rig.messages[-1][1]
+    start = rig.pose
+    rig.ticking = False
+    rig.run(1.0)
+    assert np.allclose(rig.velocity, 0.0, atol=1e-9)
+    assert rig.wheels == pytest.approx(last.points[-1][1], abs=1e-6)
+    went = math.hypot(rig.pose[0] - start[0], rig.pose[1] - start[1])
+    print(f'rolled {went:.3f} m after the last message')
+    assert 0.15 < went < 0.3
+
+
+def at_rest_from(out):
+    """time_from_start (s) from which a message holds the wheels at rest."""
+    points = out.points
+    k = len(points) - 1
+    while k > 0 and points[k - 1][2] == (0.0, 0.0) and points[k - 1][1] == points[-1][1]:
+        k -= 1
+    return points[k][0]
+
+
+@pytest.mark.parametrize('by_timeout', AT_REST_BY_TIMEOUT, ids=MODE_IDS)
+def test_a_cmd_vel_timeout_is_foreseen_inside_the_horizon(by_timeout):
+    # Every message sent in velocity mode ends at rest by the time the driver itself would
+    # have the base at rest: cmd_vel_timeout after the last command (or the stop's time
+    # later, braking from the timeout).
+    settings = dataclasses.replace(SETTINGS, stop_by_cmd_vel_timeout=by_timeout)
+    rig = Rig(settings=settings)
+    sent = []
+
+    def command(r):
+        if r.t < 101.2:
+            sent.append(r.t)
+            assert r.core.on_cmd_vel(r.t, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0))[0]
+
+    rig.run(2.0, every_tick=command)
+    deadline = sent[-1] + settings.cmd_vel_timeout + (0.0 if by_timeout else STOP_TIME)
+    ends = [t + at_rest_from(out) for t, out, *_ in rig.messages
+            if any(v != (0.0, 0.0) for _, _, v in out.points) and t > sent[0]]
+    assert max(ends) <= deadline + TICK + 1e-9
+    # The messages within a horizon of the brake instant brake inside the horizon already:
+    # the planned points after it slow down.
+    brake_at = deadline - STOP_TIME
+    cruise = DRIVE.wheel_rates(0.5, 0.0)[0]
+    foreseeing = [(t, out) for t, out, *_ in rig.messages
+                  if brake_at - SETTINGS.trajectory_horizon + TICK < t < brake_at]
+    assert len(foreseeing) >= 3
+    for t, out in foreseeing:
+        for tfs, _, rates in out.points[:HORIZON + 1]:
+            if t + tfs > brake_at + TICK:
+                assert rates[0] < cruise - 1e-9
+
+
+def replans(rig):
+    """The messages of the ticks that re-planned from the measured wheels."""
+    return [m for m in rig.messages
+            if any('re-planning from the measured wheels' in text for _, text in m[1].events)]
+
+
+def assert_commands_with_the_wheels(messages):
+    """Each message's first point no further from the wheels than the tolerance and a
+    period's motion, and the commanded wheel angles at its tick within the tolerance."""
+    for _, out, wheels, _, commanded, rates in messages:
+        assert np.all(np.abs(commanded - wheels) <= TOLERANCE + 1e-9)
+        reach = np.maximum(np.abs(rates), np.abs(out.rates)) * TICK
+        assert np.all(np.abs(np.array(out.setpoints) - wheels) <= TOLERANCE + reach + 1e-9)
+
+
+def test_a_blocked_wheel_is_reported_and_the_plan_restarts_from_the_wheels():
+    rig = Rig()
+    rig.goal(0.0, 2.0)
+    rig.run(0.8)
+    assert rig.core.linear > 0.5
+    rig.blocked[0] = True
+    rig.run(0.8)
+    warnings = [(text) for level, text in rig.events if level == 'warn']
+    assert warnings and all('wheels not following the commands' in w and
+                            're-planning from the measured wheels' in w for w in warnings)
+    assert rig.core.following_fault
+    # The commands stay with the measured wheels: the blocked one is never commanded more
+    # than the tolerance (and a period's motion) ahead of where it is.
+    assert_commands_with_the_wheels(rig.messages)
+    # Each re-plan starts from the wheels' measured speed (the blocked one's is zero).
+    assert len(replans(rig)) >= 3
+    for _, out, _, measured, *_ in replans(rig):
+        assert np.all(np.abs(np.array(out.rates) - measured) <= WHEEL_ACCELERATION * TICK + 1e-9)
+    assert not any(level == 'info' for level, _ in rig.events)
+    # Let go: the goal goes on from where the base is, without a jump, and the wheels are
+    # said to follow again, once.
+    rig.blocked[0] = False
+    rig.run(5.0)
+    assert_commands_with_the_wheels(rig.messages)
+    infos = [text for level, text in rig.events if level == 'info']
+    assert len(infos) == 1 and 'wheels following the commands again' in infos[0]
+    assert not rig.core.following_fault
+    assert rig.core.mode == IDLE
+    # Where the goal asked (its heading, its distance along it; the blocked wheel swung the
+    # base aside, which rotate-then-drive does not take back).
+    assert rig.pose[2] == pytest.approx(0.0, abs=1e-3)
+    assert rig.pose[0] == pytest.approx(2.0, abs=2e-3)
+
+
+def test_a_controller_that_stalls_does_not_make_the_base_lurch():
+    # The controller drops the messages for 0.4 s (it ran to the end of the last one it took,
+    # at rest); the driver's plan does not run on without it.
+    rig = Rig()
+    rig.run(1.0, every_tick=lambda r: r.core.on_cmd_vel(r.t, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    rig.accepting = False
+    rig.run(0.4, every_tick=lambda r: r.core.on_cmd_vel(r.t, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    assert np.allclose(rig.velocity, 0.0, atol=1e-4)            # came to rest
+    assert replans(rig)
+    rig.accepting = True
+    rig.run(1.0, every_tick=lambda r: r.core.on_cmd_vel(r.t, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    # The first message taken again starts where the wheels are, at their speed.
+    assert_commands_with_the_wheels(rig.messages)
+    for _, out, _, measured, *_ in replans(rig):
+        assert np.all(np.abs(np.array(out.rates) - measured) <= WHEEL_ACCELERATION * TICK + 1e-9)
+    assert rig.core.linear == pytest.approx(0.5)                 # and it drives on
+
+
+def test_normal_following_raises_nothing():
+    rig = busy_rig()
+    assert not any('following' in text for _, text in rig.events)
+    assert not rig.core.following_fault
+
+
+def test_a_driver_held_up_goes_on_from_where_the_wheels_braked():
+    # No tick for 0.25 s (a starved process): the controller ran through the last trajectory
+    # and braked to rest at its end; the driver then starts again from there, saying why.
+    rig = Rig()
+
+    def command(r):
+        r.core.on_cmd_vel(r.t, (0.5, 0.0, 0.0), (0.0, 0.0, 0.0))
+    rig.run(1.5, every_tick=command)
+    rig.ticking = False
+    rig.run(0.25)
+    assert np.allclose(rig.velocity, 0.0, atol=0.05)
+    rig.ticking = True
+    resumed = rig.t
+    rig.run(1.0, every_tick=command)
+    warnings = [text for level, text in rig.events if level == 'warn']
+    assert len(warnings) == 1 and 'no control tick for 0.260 s' in warnings[0]
+    assert 'going on from where its braking left the wheels' in warnings[0]
+    after = [m for m in rig.messages if m[0] > resumed]
+    assert_commands_with_the_wheels(after)
+    _, first, _, measured, *_ = after[0]
+    assert np.all(np.abs(np.array(first.rates) - measured) <= WHEEL_ACCELERATION * TICK + 1e-9)
+    assert rig.core.linear == pytest.approx(0.5)

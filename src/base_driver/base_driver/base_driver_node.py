@@ -1,13 +1,27 @@
 """ROS node: ``base_driver/goal`` and ``cmd_vel`` to ``wheel_controller/joint_trajectory``;
-``joint_states`` to ``odom``. The logic is :class:`base_driver.driver.BaseDriverCore`."""
+``joint_states`` to ``odom``. The logic is :class:`base_driver.driver.BaseDriverCore`.
+
+``joint_states`` may come from several publishers, each with some of the joints, under the
+robot's names (``joint_names``); joints other than those are ignored (logged once per name).
+The odometry needs both wheels at one instant: a message with both wheels gives it as it is;
+with the wheels in separate messages, the wheel read later is interpolated (linearly, between
+two of its readings at most ``PAIR_MAX_GAP`` = 0.1 s apart) at the stamp of the other wheel's
+newest reading, so each wheel reading makes one odometry step at the older of the two wheels'
+newest stamps (readings too far apart make none: a throttled warning; the next step covers the
+motion). A wheel not heard for ``joint_state_timeout`` (or never heard, once the other has been
+for that long) gives no odometry (warned) and the watchdog stops the base. A NaN wheel rate is
+estimated from that wheel's positions over the last 0.05 s.
+"""
 
 import re
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from head_kinematics.description import ALL_JOINTS, load_description, WHEEL_JOINTS
-from head_kinematics.ros_utils import (COMMAND_QOS, declare_parameter, JOINT_STATES_SUB_QOS,
-                                       ParameterValueError, parse_joint_state, run_node,
-                                       SENSOR_PUB_QOS, stamp_to_sec, ThrottledWarnings)
+from head_kinematics.description import load_description, WHEEL_JOINTS
+from head_kinematics.joint_states import JointTracker, PAIR_MAX_GAP
+from head_kinematics.ros_utils import (COMMAND_QOS, declare_joint_names, declare_parameter,
+                                       JOINT_STATES_SUB_QOS, ParameterValueError, run_node,
+                                       sec_to_stamp, SENSOR_PUB_QOS, stamp_problem,
+                                       stamp_to_sec, ThrottledWarnings)
 from nav_msgs.msg import Odometry as OdometryMsg
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -41,8 +55,18 @@ class BaseDriverNode(Node):
         self.base_frame = param('base_frame', 'base_link',
                                 'Frame of the base; goals must be stamped in it')
         self.odom_frame = param('odom_frame', 'odom', 'Frame odometry is published in')
-        stamped = param('use_stamped_cmd_vel', False,
-                        'cmd_vel is geometry_msgs/TwistStamped instead of Twist')
+        self._joint_reader = declare_joint_names(self)
+        #: The robot's joint names (``joint_names``), in ALL_JOINTS order.
+        self.joint_names = self._joint_reader.name_map.robot_names
+        #: Each wheel's newest readings, to pair wheels from separate messages.
+        self._wheels = JointTracker(WHEEL_JOINTS)
+        #: Stamp (s) of the wheel reading last given to the odometry.
+        self._wheel_stamp = None
+        #: Node clock (s) of the first wheel reading: the other wheel's may follow shortly.
+        self._first_wheel_time = None
+        stamped = param('use_stamped_cmd_vel', True,
+                        'cmd_vel is geometry_msgs/TwistStamped (as diff_drive_controller); '
+                        'false: geometry_msgs/Twist')
         rate = param('command_rate', 50.0, 'Rate of the wheel set-point stream', unit='Hz',
                      min_value=1.0, max_value=500.0)
         limits = MotionLimits(
@@ -112,7 +136,12 @@ class BaseDriverNode(Node):
             goal_stream_timeout=param('goal_stream_timeout', 0.3,
                                       'Gap in resent turn goals after which tracking ends and '
                                       'the base brakes', unit='s', min_value=0.01,
-                                      max_value=5.0))
+                                      max_value=5.0),
+            max_following_error=param(
+                'max_following_error', 0.15,
+                'Commanded minus measured wheel angle beyond which the wheels count as not '
+                'following: warned, and the plan re-starts from the measured wheels',
+                unit='rad', min_value=0.001, max_value=100.0))
         self.core = BaseDriverCore(
             DiffDrive.from_base(base), limits, base.wheel_max_velocity, settings,
             wheel_variance_per_metre=param(
@@ -123,7 +152,6 @@ class BaseDriverNode(Node):
                 'odom_wheel_velocity_stddev', 0.05,
                 'Standard deviation of a measured wheel speed (twist covariance)',
                 unit='rad/s', min_value=0.0, max_value=10.0))
-        self._period = Duration(seconds=1.0 / rate).to_msg()
 
         self.wheel_pub = self.create_publisher(
             JointTrajectory, 'wheel_controller/joint_trajectory', COMMAND_QOS)
@@ -154,22 +182,49 @@ class BaseDriverNode(Node):
     # -- inputs ------------------------------------------------------------------------------
 
     def _on_joint_state(self, msg):
+        # Any subset of the joints; see the module docstring for the wheels' pairing.
         try:
-            joints = parse_joint_state(msg, known_names=ALL_JOINTS)
+            readings = self._joint_reader.parse_message(msg)
         except ValueError as exc:
             self._warn(f'joint_states dropped: {exc}', 2.0)
             return
-        if not all(n in joints for n in WHEEL_JOINTS):
-            if any(n in joints for n in WHEEL_JOINTS):
-                self._warn('joint_states dropped: only one wheel joint', 2.0)
+        if not any(n in readings for n in WHEEL_JOINTS):
             return
-        (left, rate_left), (right, rate_right) = (joints[n] for n in WHEEL_JOINTS)
-        reason = self.core.on_joint_state(self._now(), stamp_to_sec(msg.header.stamp),
-                                          left, right, rate_left, rate_right)
+        stamp = stamp_to_sec(msg.header.stamp)
+        now = self._now()
+        s = self.core.settings
+        problem = stamp_problem(stamp, now, s.joint_state_timeout, s.max_future_stamp,
+                                'joint_state_timeout')
+        if problem:
+            self._warn(f'joint_states dropped: {problem}', 2.0)
+            return
+        self._wheels.update(stamp, readings)
+        if self._first_wheel_time is None or now < self._first_wheel_time:
+            self._first_wheel_time = now
+        missing = self._wheels.missing(now, timeout=s.joint_state_timeout)
+        if missing:
+            if now - self._first_wheel_time > s.joint_state_timeout or any(
+                    why != 'never heard' for why in missing.values()):
+                self._warn('joint_states: no odometry, wheel joints missing: ' + ', '.join(
+                    f'{n} ({why})' for n, why in missing.items()), 2.0)
+            return
+        sample = self._wheels.sample(WHEEL_JOINTS, PAIR_MAX_GAP)
+        if not sample.ok:
+            if sample.cause == sample.GAP:  # else the other wheel's first readings to come
+                self._warn(f'joint_states: no odometry, wheels not paired: {sample.reason}',
+                           2.0)
+            return
+        if sample.stamp == self._wheel_stamp:
+            return  # the other wheel's reading of that instant has not come yet
+        (left, right), (rate_left, rate_right) = sample.positions, sample.velocities
+        reason = self.core.on_joint_state(now, sample.stamp, float(left), float(right),
+                                          float(rate_left), float(rate_right))
         if reason:
             self._warn(f'joint_states dropped: {reason}', 2.0)
             return
-        self._publish_odometry(msg.header.stamp)
+        self._wheel_stamp = sample.stamp
+        self._publish_odometry(msg.header.stamp if sample.stamp == stamp
+                               else sec_to_stamp(sample.stamp))
 
     def _on_goal(self, msg):
         p, q = msg.pose.position, msg.pose.orientation
@@ -208,7 +263,7 @@ class BaseDriverNode(Node):
     # -- outputs -----------------------------------------------------------------------------
 
     def _on_timer(self):
-        # The set-points are for one period after the tick's instant: stamped with it.
+        # The trajectory runs on from the tick's instant to a stop: stamped with it.
         tick = self.get_clock().now()
         out = self.core.tick(tick.nanoseconds * 1e-9)
         if out is None:
@@ -221,10 +276,10 @@ class BaseDriverNode(Node):
                 self.get_logger().info(text)
         msg = JointTrajectory()
         msg.header.stamp = tick.to_msg()
-        msg.joint_names = list(WHEEL_JOINTS)
-        msg.points = [JointTrajectoryPoint(positions=list(out.setpoints),
-                                           velocities=list(out.rates),
-                                           time_from_start=self._period)]
+        msg.joint_names = list(self.joint_names[6:])   # the robot's names of the wheels
+        msg.points = [JointTrajectoryPoint(positions=list(positions), velocities=list(rates),
+                                           time_from_start=Duration(seconds=t).to_msg())
+                      for t, positions, rates in out.points]
         self.wheel_pub.publish(msg)
 
     def _publish_odometry(self, stamp):

@@ -50,19 +50,44 @@ must come faster than ``cmd_vel_timeout`` minus that (a later one is obeyed, wit
 wherever the braking got). Without it the braking starts at ``cmd_vel_timeout``, as ros2_control's
 diff_drive_controller does, and the base rolls on for the stop's time and distance.
 
-Set-points: each tick's set-points are where the commanded motion puts the wheels one
-``command_period`` later (the trajectory point's ``time_from_start``), with the wheel rates of
-that instant, so a servo that reaches each point by its time follows the motion without a
-period's delay. What happens within that period is foreseen as far as it is known: the motion
-of the current mode, and a cmd_vel timeout falling in it. An input that changes the mode takes
-effect at its arrival (the old mode runs until then). A stop that nothing foresaw (a stop goal,
-stale joint_states) may come to rest short of the set-points already sent; the wheels then rest
-at those instead, so a servo that follows the stream never turns back.
+Wheel trajectories: each tick sends one message that runs on to a stop, stamped with the tick's
+instant. Its points are the commanded motion (positions and rates of the motion profile): the
+commanded state at the tick (time_from_start 0), then every ``command_period`` for
+``trajectory_horizon``, then the stop that would follow if no newer message came: both wheels
+braking in proportion, the faster rim at ``stop_deceleration``, sampled every
+:data:`BRAKE_SAMPLE` s at most, down to a last point at rest (rates exactly 0). A
+joint_trajectory_controller takes it under Jazzy's defaults (the last point at rest) and,
+should the driver die, the base comes to rest where the last message ends (0.25 m after it at
+1 m/s with the reference limits). The message reaches the controller after its stamp, so the
+point at 0 is already due then: the controller follows the points from there instead of
+interpolating from the measured state to a point a period away, which turns the noise of the
+measured state into a ripple of the wheel speed. A motion that comes to rest within the horizon
+holds there to a last point :data:`REST_HOLD` s after the stamp, so that the message is still
+taken when it comes late (a controller rejects one that ends in the past). The point one
+``command_period`` on (the set-points) is where the motion puts the wheels then, with the rates
+of that instant. What happens within the horizon is foreseen as far as it is known: the motion
+of the current mode, and a cmd_vel timeout falling in it (the base then brakes inside the
+horizon already). An input that changes the mode takes effect at its arrival (the old mode runs
+until then). A stop that nothing foresaw (a stop goal, stale joint_states) may come to rest
+short of the set-points already sent; the wheels then rest there instead, so a controller that
+follows the stream never turns back.
+
+Following: every tick compares the newest wheel reading with what the trajectories sent had
+the wheels do at its instant (so the reading's age does not matter). When they differ by more
+than ``max_following_error`` (wheels blocked, a controller that stalled or dropped messages)
+the plan is re-anchored at the measured wheels (the reading extrapolated to the tick with its
+rates) and their measured speed, with a warning: it never runs on ahead of the wheels to a
+position they would later lurch to. A goal continues from there within the acceleration
+limits. Once the error has stayed within half the tolerance for :data:`FOLLOWING_RECOVERY` s,
+an info says that the wheels follow again. A tick that comes after the last trajectory's
+planned motion has run out (the driver was held up) goes on from where that trajectory's
+braking tail has the wheels then, with a warning.
 
 Watchdog: when the newest ``joint_states`` stamp is older than ``joint_state_timeout`` the
 set-points brake to rest and hold, goals and cmd_vel are refused until readings are fresh.
 """
 
+from collections import deque
 from dataclasses import dataclass, field
 import math
 
@@ -75,6 +100,9 @@ from .profile import (clamp_twist, RateEstimator, rotate_then_drive_step, Step, 
 
 __all__ = [
     'ZERO_GOAL',
+    'BRAKE_SAMPLE',
+    'REST_HOLD',
+    'FOLLOWING_RECOVERY',
     'IDLE',
     'GOAL',
     'VELOCITY',
@@ -97,6 +125,21 @@ _WHEEL_JUMP = 0.2
 # The node clock jumping back by more than this (s) means the clock restarted (a simulator
 # reset): odometry and set-points start over from the next joint_states.
 _CLOCK_RESTART = 1.0
+#: Longest interval (s) between the points of a trajectory's braking tail. Braking at a
+#: constant deceleration is a parabola, which a controller's cubic between points with
+#: velocities reproduces exactly: the points only bound what an interpolator without
+#: velocities would cut short.
+BRAKE_SAMPLE = 0.1
+#: s after its stamp to which a trajectory at rest by then holds its last point: however late
+#: it comes until then, a controller takes it (one that ends in the past is rejected), and at
+#: rest there is nothing a late message could get wrong.
+REST_HOLD = 0.5
+# Shortest braking tail (s): a stop from a creeping speed still takes a time that survives the
+# message's nanosecond durations, braking more gently than stop_deceleration.
+_MIN_BRAKE_TIME = 1e-3
+#: s the following error must stay within half of ``max_following_error`` before the wheels
+#: count as following again.
+FOLLOWING_RECOVERY = 0.5
 
 
 @dataclass(frozen=True)
@@ -125,19 +168,56 @@ class DriverSettings:
     #: Longest gap (s) between control ticks integrated at once (a stalled process must not
     #: make the set-points leap).
     max_tick: float = 0.1
-    #: How far ahead (s) the published set-points are: the control period.
+    #: The control period (s): the first point of each trajectory is this far ahead, the
+    #: points of the planned motion this far apart.
     command_period: float = 0.02
+    #: s of planned motion in each trajectory before its braking tail.
+    trajectory_horizon: float = 0.1
+    #: rad between the commanded and the measured wheel angles above which the plan is
+    #: re-anchored at the measured wheels. Under a trajectory controller that starts each
+    #: message from the measured state, wheels at their acceleration limit and up to 60 ms of
+    #: delivery latency, the error stays within 0.005 rad, 0.05 rad in a stop that nothing
+    #: foresaw (the controller hears of it a delivery later); a wheel reading 0.2 rad beyond
+    #: what the wheels can turn is an encoder reset.
+    max_following_error: float = 0.15
 
 
 @dataclass
 class TickOutput:
-    """What one control tick commands: absolute wheel set-points (rad) and wheel rates (rad/s)
-    for ``command_period`` after the tick, and ``events``: ``(level, text)`` pairs worth
-    logging (level 'info' or 'warn')."""
+    """What one control tick commands.
+
+    ``points``: the wheel trajectory, ``[(time_from_start s, (left, right) rad, (left, right)
+    rad/s), ...]``, absolute wheel angles due at the tick's instant + time_from_start, times
+    strictly increasing from 0 (the commanded state at the tick) and ``command_period`` (the
+    next point), the last point at rest (both rates 0.0). ``setpoints`` and ``rates`` are the
+    point ``command_period`` after the tick. ``events``: ``(level, text)`` pairs worth logging
+    (level 'info' or 'warn')."""
 
     setpoints: tuple
     rates: tuple
     events: list = field(default_factory=list)
+    points: list = field(default_factory=list)
+
+
+def _sample(knots, t):
+    """``(positions, velocities)`` at ``t`` (s) of ``knots`` ``[(time s, positions,
+    velocities), ...]`` as a trajectory controller samples points with velocities: the cubic
+    between the knots around ``t``, the first before them, the last after them."""
+    if t <= knots[0][0]:
+        return knots[0][1], knots[0][2]
+    for (t0, p0, v0), (t1, p1, v1) in zip(knots, knots[1:]):
+        if t < t1:
+            h = t1 - t0
+            u = (t - t0) / h
+            u2, u3 = u * u, u * u * u
+            pos = tuple((2 * u3 - 3 * u2 + 1) * a + (u3 - 2 * u2 + u) * h * va +
+                        (-2 * u3 + 3 * u2) * b + (u3 - u2) * h * vb
+                        for a, va, b, vb in zip(p0, v0, p1, v1))
+            vel = tuple(((6 * u2 - 6 * u) * a + (-6 * u2 + 6 * u) * b) / h +
+                        (3 * u2 - 4 * u + 1) * va + (3 * u2 - 2 * u) * vb
+                        for a, va, b, vb in zip(p0, v0, p1, v1))
+            return pos, vel
+    return knots[-1][1], knots[-1][2]
 
 
 def parse_goal(frame_id, position, orientation, settings):
@@ -223,6 +303,13 @@ class BaseDriverCore:
         self._published = None
         #: Time (s) the last published set-points are due at.
         self._published_due = None
+        #: Time (s) the last published trajectory's planned motion ends and its braking tail
+        #: begins, None if it had none (it came to rest within the horizon).
+        self._published_tail = None
+        #: The trajectories sent lately, ``(tick time s, knots)``, the knots ``[(s after the
+        #: tick, wheel angles, wheel rates), ...]`` from the commanded state at the tick: what
+        #: they had the wheels do at any instant since.
+        self._sent = deque()
         #: While a stop that came unforeseen brakes: ``(set-points, directions)``, the wheels'
         #: last published set-points and their directions of motion then; the stop's
         #: set-points never go back past them.
@@ -235,6 +322,14 @@ class BaseDriverCore:
         self.heading_tracker.clear()
         #: ``(level, text)`` worth logging, collected between ticks and returned by the next.
         self.events = []
+        #: (left, right) rad: commanded minus measured wheel angles at the instant of the
+        #: newest reading, as the last check found them (before any re-anchoring); None until
+        #: checked.
+        self.following_error = None
+        #: True from a re-anchoring until the wheels follow again.
+        self.following_fault = False
+        # Since when (s) the error has stayed within half the tolerance during a fault.
+        self._following_since = None
 
     # -- inputs ------------------------------------------------------------------------------
 
@@ -268,7 +363,8 @@ class BaseDriverCore:
                 # held where they now are instead of being driven back to the old angles.
                 self.odometry.rebase(stamp, left, right)
                 self.setpoints = self.odometry.wheels
-                self._published = self._stop_floor = None
+                self._published = self._stop_floor = self._published_tail = None
+                self._sent.clear()
                 self.linear = self.angular = 0.0
                 self._cancel(IDLE)
                 self.events.append(('warn', f'wheel angles jumped by {jump:.3f} rad: holding '
@@ -411,14 +507,100 @@ class BaseDriverCore:
         elif self.stale and not stale:
             events.append(('info', 'joint_states fresh again'))
         self.stale = stale
+        tail = self._published_tail
+        last = None if self._published_due is None else \
+            self._published_due - self.settings.command_period
         self._integrate(now, events)
+        if not stale and tail is not None and now > min(tail, last + self.settings.max_tick):
+            # No tick for longer than the last trajectory planned (the plan integrated
+            # max_tick at most): the wheels have been braking along its tail.
+            events.append(('warn', f'no control tick for {now - last:.3f} s, beyond the last '
+                                   "trajectory's planned motion: going on from where its "
+                                   'braking left the wheels'))
+            wheels, rates = self._commanded_at(now)
+            self._reanchor(wheels, *self.drive.twist(*rates))
+        if not stale:
+            self._check_following(now, events)
         if self.mode == IDLE and not stale:
             self._align_reference()
-        setpoints, rates = self._ahead(now)
-        setpoints = self._above_stop_floor(setpoints)
-        self._published = setpoints
+        points = self._above_stop_floor(self._trajectory(now))
+        _, first, rates = points[1]
+        self._published = first
         self._published_due = now + self.settings.command_period
-        return TickOutput(setpoints, rates, events)
+        end = points[min(len(points), self._horizon_steps() + 1) - 1]
+        self._published_tail = now + end[0] if end[2] != (0.0, 0.0) else None
+        self._sent.append((now, points))
+        while len(self._sent) > 1 and self._sent[1][0] <= now - self.settings.joint_state_timeout:
+            self._sent.popleft()
+        return TickOutput(first, rates, events, points)
+
+    def _horizon_steps(self):
+        # Command periods of planned motion in a trajectory.
+        return max(1, int(round(self.settings.trajectory_horizon / self.settings.command_period)))
+
+    def _commanded_at(self, t):
+        # (wheel angles rad, rates rad/s) the trajectories sent had the wheels at ``t`` (s): the
+        # newest one sent by then, as a trajectory controller samples it; None before them.
+        for start, knots in reversed(self._sent):
+            if start <= t + 1e-9:
+                return _sample(knots, t - start)
+        return None
+
+    def _measured_wheels(self, now):
+        # The newest wheel reading extrapolated to now with its rates: (angles rad, rates rad/s).
+        # A reading stamped after now (this node's clock lags the one that stamps it, as a
+        # /clock subscriber's does under load) is taken back to now.
+        odo = self.odometry
+        s = self.settings
+        rates = self.drive.wheel_rates(odo.linear, odo.angular)
+        age = min(max(now - odo.stamp, -s.max_future_stamp), s.joint_state_timeout)
+        return tuple(w + r * age for w, r in zip(odo.wheels, rates)), rates
+
+    def _check_following(self, now, events):
+        # Commanded against measured wheels at the newest reading's instant; beyond the
+        # tolerance the plan restarts from the measured wheels and speed, so it never runs on
+        # to where the wheels would lurch.
+        commanded = self._commanded_at(self.odometry.stamp)
+        if commanded is None:
+            return
+        error = tuple(c - m for c, m in zip(commanded[0], self.odometry.wheels))
+        self.following_error = error
+        tolerance = self.settings.max_following_error
+        worst = max(abs(e) for e in error)
+        if worst > tolerance:
+            events.append((
+                'warn', f'wheels not following the commands: left wheel {error[0]:+.3f} rad, '
+                        f'right wheel {error[1]:+.3f} rad from the commanded angles (more than '
+                        f'max_following_error {tolerance:g} rad): re-planning from the measured '
+                        'wheels'))
+            measured, rates = self._measured_wheels(now)
+            self._reanchor(measured, *self.drive.twist(*rates))
+            # Readings before now are of the plan given up.
+            self._sent.clear()
+            self.following_fault = True
+            self._following_since = None
+        elif self.following_fault:
+            if worst > 0.5 * tolerance:
+                self._following_since = None
+            elif self._following_since is None:
+                self._following_since = now
+            elif now - self._following_since >= FOLLOWING_RECOVERY:
+                events.append(('info', f'wheels following the commands again (within '
+                                       f'{worst:.3f} rad)'))
+                self.following_fault = False
+                self._following_since = None
+
+    def _reanchor(self, wheels, linear, angular):
+        # The commanded state becomes the measured one: wheel angles (rad) and twist (m/s,
+        # rad/s); the commanded pose is where odometry puts the base at those angles. What the
+        # wheels did not follow (a stop's floor, its coasting) no longer applies.
+        wl, wr = self.odometry.wheels
+        ds, dtheta = self.drive.body_increments(wheels[0] - wl, wheels[1] - wr)
+        self.setpoints = tuple(wheels)
+        self.reference = arc_step(*self.odometry.pose, ds, dtheta)
+        self.linear, self.angular = linear, angular
+        self._stop_floor = None
+        self._coast_until = None
 
     def _integrate(self, now, events=None):
         # The commanded motion from the last tick (or input that changed the mode) to now, in
@@ -441,7 +623,7 @@ class BaseDriverCore:
             held = min(max(brake - (now - dt), 0.0), dt)
             self._apply(velocity_step(self.linear, self.angular, *self.velocity_target,
                                       self.limits, held))
-            # Foreseen in the published set-points (see _ahead): no coasting, no floor.
+            # Foreseen in the published trajectory (see _trajectory): no coasting, no floor.
             self._cancel(STOP)
             self._silence_deadline = self.last_cmd_time + timeout
             dt -= held
@@ -461,21 +643,29 @@ class BaseDriverCore:
                                                        for r in rates))
             self._coast_until = self._published_due
 
-    def _above_stop_floor(self, setpoints):
+    def _clamp_to_floor(self, setpoints):
+        # Each wheel no earlier than the stop's floor (see _above_stop_floor).
+        if self._stop_floor is None:
+            return tuple(setpoints)
+        floor, directions = self._stop_floor
+        return tuple(max(p * d, f * d) * d if d else p
+                     for p, f, d in zip(setpoints, floor, directions))
+
+    def _above_stop_floor(self, points):
         # A stop that nothing foresaw (a stop goal, stale joint_states) begins after the last
         # set-points went out, which assumed the motion would go on for a period. Braking from
         # the stop's instant may come to rest short of them; the wheel servos, already on their
-        # way there, would then turn back. Instead each wheel rests no earlier than there.
+        # way there, would then turn back. Instead each wheel rests no earlier than there:
+        # every point of the trajectory is kept above the floor.
         if self._stop_floor is None:
-            return setpoints
-        floor, directions = self._stop_floor
-        held = tuple(max(p * d, f * d) * d if d else p
-                     for p, f, d in zip(setpoints, floor, directions))
+            return points
+        held = [(t, self._clamp_to_floor(p), v) for t, p, v in points]
         if self.mode == IDLE:
             # At rest: hold where the floor put the wheels; the commanded pose follows.
             self._stop_floor = None
-            if held != tuple(setpoints):
-                self.setpoints = held
+            rest = held[-1][1]
+            if rest != tuple(self.setpoints):
+                self.setpoints = rest
                 if not self.stale:
                     self._align_reference()
         return held
@@ -485,43 +675,97 @@ class BaseDriverCore:
         return max(stop_time(lin, ang, self.drive, self.limits.stop_deceleration)
                    for lin, ang in zip(twists[::2], twists[1::2]))
 
-    def _cmd_vel_brake_time(self):
+    def _cmd_vel_brake_time(self, linear=None, angular=None):
         # When velocity mode ends: at the timeout, or, to be at rest by then, as long before it
-        # as a stop from the faster of the current and the commanded twist takes.
+        # as a stop from the faster of the current (or the given) and the commanded twist takes.
         deadline = self.last_cmd_time + self.settings.cmd_vel_timeout
         if not self.settings.stop_by_cmd_vel_timeout:
             return deadline
-        return deadline - self._stop_time(self.linear, self.angular, *self.velocity_target)
+        if linear is None:
+            linear, angular = self.linear, self.angular
+        return deadline - self._stop_time(linear, angular, *self.velocity_target)
 
-    def _ahead(self, now):
-        # Where the motion of the current mode puts the wheels one command period on, and their
-        # rates then; a cmd_vel timeout due meanwhile brakes from its instant.
-        period = self.settings.command_period
+    def _trajectory(self, now):
+        # The motion of the current mode from now on, sampled now and every command period over
+        # the horizon (a cmd_vel timeout due meanwhile brakes from its instant), then the
+        # braking tail to rest: [(time_from_start, wheel angles, wheel rates), ...]. Nothing of
+        # the core's state changes.
+        s = self.settings
+        period = s.command_period
+        wheels, reference = tuple(self.setpoints), self.reference
         linear, angular = self.linear, self.angular
-        ds = dtheta = 0.0
-        if self.mode == VELOCITY:
-            held = min(max(self._cmd_vel_brake_time() - now, 0.0), period)
-            step = velocity_step(linear, angular, *self.velocity_target, self.limits, held)
-            ds, dtheta, linear, angular = step.ds, step.dtheta, step.linear, step.angular
-            if held < period:
-                step = stop_step(linear, angular, self.drive, self.limits.stop_deceleration,
-                                 period - held)
-                ds, dtheta = ds + step.ds, dtheta + step.dtheta
-                linear, angular = step.linear, step.angular
-        elif self.mode == STOP:
-            step = self._stop_motion(now, period)
-            ds, dtheta, linear, angular = step.ds, step.dtheta, step.linear, step.angular
-        elif self.mode == GOAL:
-            heading, gx, gy = self.target
-            x, y, theta = self.reference
-            along = (gx - x) * math.cos(heading) + (gy - y) * math.sin(heading)
-            rate = self.tracking[0] if self.tracking is not None else 0.0
-            step = rotate_then_drive_step(heading - theta, along, linear, angular, self.limits,
-                                          period, heading_rate=rate)
-            ds, dtheta, linear, angular = step.ds, step.dtheta, step.linear, step.angular
-        dl, dr = self.drive.wheel_increments(ds, dtheta)
-        return ((self.setpoints[0] + dl, self.setpoints[1] + dr),
-                self.drive.wheel_rates(linear, angular))
+        mode = self.mode
+        points = [(0.0, wheels, tuple(v + 0.0 for v in self.drive.wheel_rates(linear, angular)))]
+        for k in range(self._horizon_steps()):
+            start = now + k * period
+            if mode == VELOCITY:
+                held = min(max(self._cmd_vel_brake_time(linear, angular) - start, 0.0), period)
+                step = velocity_step(linear, angular, *self.velocity_target, self.limits, held)
+                if held < period:
+                    rest = stop_step(step.linear, step.angular, self.drive,
+                                     self.limits.stop_deceleration, period - held)
+                    step = Step(step.ds + rest.ds, step.dtheta + rest.dtheta, rest.linear,
+                                rest.angular)
+                    mode = STOP
+            elif mode == STOP:
+                step = self._stop_motion(start, period, linear, angular)
+            elif mode == GOAL:
+                heading, gx, gy = self.target
+                rate = self.tracking[0] if self.tracking is not None else 0.0
+                # The tracked heading moves on at its rate (the first step as the next tick's).
+                heading += rate * k * period
+                x, y, theta = reference
+                along = (gx - x) * math.cos(heading) + (gy - y) * math.sin(heading)
+                step = rotate_then_drive_step(heading - theta, along, linear, angular,
+                                              self.limits, period, heading_rate=rate)
+                if step.done:
+                    mode = IDLE
+            else:
+                step = Step(0.0, 0.0, 0.0, 0.0)
+            dl, dr = self.drive.wheel_increments(step.ds, step.dtheta)
+            wheels = (wheels[0] + dl, wheels[1] + dr)
+            reference = arc_step(*reference, step.ds, step.dtheta)
+            linear, angular = step.linear, step.angular
+            rates = tuple(v + 0.0 for v in self.drive.wheel_rates(linear, angular))  # no -0.0
+            points.append(((k + 1) * period, wheels, rates))
+        # At rest and staying there: one point at the end says the rest (and the point a
+        # period on, the set-points, stays).
+        rest = len(points) - 1
+        while (rest > 1 and points[-1][2] == (0.0, 0.0) and points[rest - 1][2] == (0.0, 0.0)
+               and points[rest - 1][1] == points[-1][1]):
+            rest -= 1
+        if rest < len(points) - 1:
+            points = points[:rest + 1] + points[-1:]
+        if points[-1][2] != (0.0, 0.0):
+            points += self._braking_tail(*points[-1])
+        elif points[-1][0] < REST_HOLD:
+            hold = (REST_HOLD,) + points[-1][1:]
+            if points[-2][1:] == points[-1][1:]:
+                points[-1] = hold
+            else:
+                points.append(hold)
+        return points
+
+    def _braking_tail(self, start, wheels, rates):
+        # Both wheels braking in proportion from ``rates`` (rad/s) at ``wheels`` (rad), the
+        # faster rim at stop_deceleration, to rest: points after ``start`` (s).
+        r = self.drive.wheel_radius
+        duration = max(max(abs(w) for w in rates) * r / self.limits.stop_deceleration,
+                       _MIN_BRAKE_TIME)
+        count = max(1, math.ceil(duration / BRAKE_SAMPLE - 1e-9))
+        tail = []
+        for j in range(1, count + 1):
+            t = duration * j / count
+            if j == count:
+                tail.append((start + duration,
+                             tuple(p + 0.5 * w * duration for p, w in zip(wheels, rates)),
+                             (0.0, 0.0)))
+            else:
+                tail.append((start + t,
+                             tuple(p + w * t * (1.0 - 0.5 * t / duration)
+                                   for p, w in zip(wheels, rates)),
+                             tuple(w * (1.0 - t / duration) for w in rates)))
+        return tail
 
     def _step(self, now, dt):
         if self.mode == GOAL:
@@ -537,18 +781,17 @@ class BaseDriverCore:
             return velocity_step(self.linear, self.angular, *self.velocity_target, self.limits,
                                  dt)
         if self.mode == STOP:
-            return self._stop_motion(now - dt, dt)
+            return self._stop_motion(now - dt, dt, self.linear, self.angular)
         return Step(0.0, 0.0, 0.0, 0.0, done=True)
 
-    def _stop_motion(self, start, dt):
-        # A stop over [start, start + dt] from the commanded twist. One that nothing foresaw
-        # goes on at that twist until the set-points already sent are due (the servos follow
-        # them until newer ones come) and brakes from there, so what it asks of the wheels
-        # begins when they can hear of it.
+    def _stop_motion(self, start, dt, linear, angular):
+        # A stop over [start, start + dt] from the twist (linear, angular) at ``start``. One
+        # that nothing foresaw goes on at that twist until the set-points already sent are due
+        # (the servos follow them until newer ones come) and brakes from there, so what it asks
+        # of the wheels begins when they can hear of it.
         coast = 0.0
         if self._coast_until is not None:
             coast = min(max(self._coast_until - start, 0.0), dt)
-        linear, angular = self.linear, self.angular
         brake = stop_step(linear, angular, self.drive, self.limits.stop_deceleration,
                           dt - coast)
         return Step(linear * coast + brake.ds, angular * coast + brake.dtheta, brake.linear,
