@@ -21,6 +21,7 @@ gaze_controller:
     target_timeout: 1.0              # [s] no target point: base stops, head holds
     approach_distance: 0.6           # [m] approach stops with the target this far ahead
     actuation_lead: 0.05             # [s] commands solved for the target this long after now
+    head_command_min_time: 0.02      # [s] shortest time_from_start of a head command
     velocity_window: 0.3             # [s] target velocity fit
     velocity_deadband: 0.03          # [m/s] slower targets count as still
     max_target_speed: 2.0            # [m/s] velocity estimate clamp

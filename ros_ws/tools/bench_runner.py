@@ -111,7 +111,8 @@ def _fmt(value):
 #: not listed shows its first rows.
 HEADLINES = {
     'bench_e2e': ['latency_image_to_head_command_wall_ms.median',
-                  'latency_image_to_head_command_wall_ms.p99', 'real_time_factor',
+                  'latency_image_to_head_command_wall_ms.p99',
+                  '*_command_time_left_ms.p1', 'real_time_factor',
                   'rates_per_sim_s.*', 'cpu.*.cores', 'cpu_total_cores'],
     'bench_sim': ['render_ms_per_image', 'real_time_factor', 'stereo_pairs_per_s',
                   'node_cpu_cores'],

@@ -25,6 +25,7 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
+from support.gaze_rig import assert_no_rejections
 from support.groundtruth import head_joints, model, target_in_base, yaw_of
 from support.rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
 import yaml
@@ -101,7 +102,7 @@ class Rig:
         d = self.domain = new_domain_id()
         self.procs = {
             'sim_bridge': NodeProcess('sim_bridge', 'sim_bridge', d,
-                                      params={'scenario': 'static'}),
+                                      params={'scenario': 'static', 'stats_period': 1.0}),
             'stereo_perception': NodeProcess('stereo_perception', 'stereo_perception', d),
             'base_driver': NodeProcess('base_driver', 'base_driver', d),
             'gaze_controller': NodeProcess('gaze_controller', 'gaze_controller', d,
@@ -112,6 +113,7 @@ class Rig:
         self.targets = p.recorder(PoseStamped, 'sim/target_pose', qos=SENSOR_RECORD_QOS)
         self.robots = p.recorder(PoseStamped, 'sim/robot_pose', qos=SENSOR_RECORD_QOS)
         self.status = p.recorder(DiagnosticArray, 'gaze/status')
+        self.stats = p.recorder(DiagnosticArray, 'sim/stats')
         # The head commands' poses, stamped with their images' stamp (the commands themselves
         # carry a zero stamp: start at arrival).
         self.commands = p.recorder(JointState, 'gaze/desired_pose')
@@ -245,6 +247,7 @@ def test_static_both_eyes_centred_and_the_eyes_do_the_work(rig):
     status = rig.status_values(t1 - 1.0)
     assert status and all(v['strategy'] == 'virtual_mechanism' for v in status)
     assert all(float(v['vm_damping']) == 0.0 for v in status)
+    assert_no_rejections(rig.stats, rig.now())
 
 
 def test_switching_strategy_does_not_jump_the_commands(rig):
@@ -294,9 +297,21 @@ def test_nod_in_the_null_space_keeps_the_target_centred(rig):
           f'{p95_free:.2f} px (max {max_free:.2f}), {p95_free / p95_n:.1f} times larger')
     assert abs(amp_n - amplitude) <= 0.1 * amplitude, amp_n
     assert res_n <= 0.1 * amplitude, res_n
-    assert p95_n <= 2.0, p95_n
+    # The head's commands go through a joint_trajectory_controller that interpolates from the
+    # measured joints at each command's arrival (as on a real head): 2.2 px p95 where an ideal
+    # stepper that jumped on each command gave under 2.
+    assert p95_n <= 2.5, p95_n
     assert p95_free >= 5.0 * p95_n, (p95_free, p95_n)
-    rig.wait_sim(2.0)  # back to the posture task: the neck returns level
+    # Back to the posture task: wait until the neck has returned level (within 0.2 deg) and the
+    # fixation has settled, so the next case starts from rest.
+    deadline = rig.now() + 10.0
+    while True:
+        t = rig.wait_sim(0.25)
+        settled = rig.samples(t - 0.25, t)
+        if (np.abs(settled.q[:, TILT]).max() <= math.radians(0.2) and
+                settled.error().max() <= 1.0):
+            break
+        assert t < deadline, 'the neck did not return level after the nod'
 
 
 @pytest.mark.parametrize('name,value', [
@@ -332,6 +347,7 @@ def test_orbit_keeps_the_target_in_both_images_and_turns_the_base_less(rig):
             'the target left an image'
     p95 = np.percentile(s.error(), 95)
     assert p95 <= 6.0, p95
+    assert_no_rejections(rig.stats, rig.now())
     # The head takes a share of the turn: the base turns less than the target went round.
     turn = math.degrees(s.yaw[-1] - s.yaw[0])
     print(f'[virtual_mechanism] base turned {turn:.1f} deg of the {sweep:.0f} deg sweep')
@@ -389,6 +405,7 @@ def test_approach_faces_the_target_drives_and_stops_short(rig):
     offsets = np.abs(s.uv[driving] - CENTRE)
     assert offsets[..., 0].max() <= 50.0 and offsets[..., 1].max() <= 20.0, offsets.max((0, 1))
     assert rig.status_values(t_cmd)[-1]['mode'] == 'approach'
+    assert_no_rejections(rig.stats, rig.now())
     rig.set_params('gaze_controller', mode='track')
 
 

@@ -115,9 +115,15 @@ class Rig:
         self.stop_client = p.client(Trigger, 'gaze_controller/stop')
         self.param_clients = {n: p.client(SetParameters, f'{n}/set_parameters')
                               for n in ('sim_bridge', 'gaze_controller')}
-        self.joints.wait(1, timeout=60.0)
-        self.points.wait(1, timeout=60.0)
-        p.wait_for_subscribers(self.set_target_pub)
+        try:
+            self.joints.wait(1, timeout=60.0)
+            self.points.wait(1, timeout=60.0)
+            p.wait_for_subscribers(self.set_target_pub)
+        except BaseException:
+            # Nothing may outlive a rig that did not start: a probe left spinning at the
+            # interpreter's exit aborts it ('terminate called without an active exception').
+            self.close()
+            raise
 
     def close(self):
         codes = [proc.stop() for proc in self.procs]
@@ -156,11 +162,21 @@ class Rig:
         return self.probe.call(self.param_clients[node], req).results[0]
 
     def reset(self, scenario):
-        """Scenario ``scenario``, robot at the origin, head home; returns the reset's sim time."""
+        """Scenario ``scenario``, robot at the origin, head home; returns the reset's sim time.
+
+        The gaze controller idles meanwhile, as the demo's does: the new scenario's target may
+        show at an image's edge before the reset, and head commands still on their way when
+        the head is re-homed would turn it back there.
+        """
+        mode = self.status_values(self.now() - 1.0)
+        mode = mode[-1]['mode'] if mode else 'track'
+        assert self.set_param('gaze_controller', 'mode', 'idle').successful
         assert self.set_param('sim_bridge', 'scenario', scenario).successful
+        self.wait_sim(0.1)      # the last commands have arrived
         t_reset = self.now()
         assert self.probe.call(self.reset_client, Trigger.Request()).success
         self.wait_sim(0.1)
+        assert self.set_param('gaze_controller', 'mode', mode).successful
         return t_reset
 
     def put_target(self, azimuth, distance=1.5, elevation=0.0, relative_to=None):
@@ -247,21 +263,9 @@ class Rig:
         return [{kv.key: kv.value for kv in m.status[0].values}
                 for m in self.status.snapshot() if stamp(m) >= t0]
 
-    def rejections(self, after):
-        """``{controller: messages rejected}`` in the first sim/stats published once
-        ``after`` s of simulated time (the simulator's counts since its start)."""
-        def newer():
-            msgs = [m for m in self.stats.snapshot() if stamp(m) > after]
-            return msgs[0] if msgs else None
-        wait_for(lambda: newer() is not None, 30.0, 'sim/stats')
-        values = {kv.key: kv.value for kv in newer().status[0].values}
-        return {c: int(values[f'{c}.rejected']) for c in ('head_controller',
-                                                          'wheel_controller')}
-
     def assert_no_rejections(self):
         """The simulated joint_trajectory_controllers rejected no command so far."""
-        counts = self.rejections(self.now())
-        assert counts == {'head_controller': 0, 'wheel_controller': 0}, counts
+        assert_no_rejections(self.stats, self.now())
 
     def plot(self, name, s, policy='symmetric'):
         """Write u, v errors, joints and base yaw to $GAZE_TEST_PLOTS/<name>.png."""
@@ -331,3 +335,20 @@ def assert_still(s, what):
     assert np.ptp(neck, axis=0).max() == 0.0, f'{what}: the neck moved'
     assert np.ptp(s.yaw) < math.radians(0.05), f'{what}: the base turned'
     assert np.ptp(s.xy, axis=0).max() < 1e-3, f'{what}: the base drove'
+
+
+def rejections(stats, after):
+    """``{controller: commands rejected}`` in the first sim/stats of the ``stats`` recorder
+    published once ``after`` s of simulated time had passed (the counts since the start)."""
+    def newer():
+        msgs = [m for m in stats.snapshot() if stamp(m) > after]
+        return msgs[0] if msgs else None
+    wait_for(lambda: newer() is not None, 30.0, 'sim/stats')
+    values = {kv.key: kv.value for kv in newer().status[0].values}
+    return {c: int(values[f'{c}.rejected']) for c in ('head_controller', 'wheel_controller')}
+
+
+def assert_no_rejections(stats, after):
+    """Neither simulated joint_trajectory_controller rejected a command up to ``after`` (s)."""
+    counts = rejections(stats, after)
+    assert counts == {'head_controller': 0, 'wheel_controller': 0}, counts

@@ -1,5 +1,5 @@
-"""The head command's time_from_start: never less than the steppers need, never less than the
-instant the pose was solved for."""
+"""The head command's time_from_start: never less than the steppers need, never less than its
+floor."""
 
 import math
 
@@ -13,11 +13,11 @@ from head_kinematics.motion import move_duration
 DESC = load_description()
 VMAX = np.array([DESC.joint(n).max_velocity for n in HEAD_JOINTS])
 AMAX = np.array([DESC.joint(n).max_acceleration for n in HEAD_JOINTS])
-LEAD = 0.05
+LEAD = 0.02   # the floor (head_command_min_time)
 
 
-def test_a_small_correction_is_due_at_the_lead():
-    target = np.radians([0.0, 0.0, 0.2, 0.0, 0.2, 0.0])
+def test_a_small_correction_is_due_at_the_floor():
+    target = np.radians([0.0, 0.0, 0.05, 0.0, 0.05, 0.0])
     assert head_command_time(np.zeros(6), None, target, VMAX, AMAX, LEAD) == LEAD
 
 
@@ -42,11 +42,11 @@ def test_a_joint_already_moving_toward_its_target_needs_less_time():
 @pytest.mark.parametrize('bad', [
     {'measured': [0.0] * 5},
     {'target': [math.nan] + [0.0] * 5},
-    {'lead': -0.1},
+    {'shortest': -0.1},
 ])
 def test_bad_arguments_are_refused(bad):
     args = {'measured': np.zeros(6), 'velocity': None, 'target': np.zeros(6),
-            'max_velocity': VMAX, 'max_acceleration': AMAX, 'lead': LEAD}
+            'max_velocity': VMAX, 'max_acceleration': AMAX, 'shortest': LEAD}
     args.update(bad)
     with pytest.raises(ValueError):
         head_command_time(**args)

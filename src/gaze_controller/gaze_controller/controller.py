@@ -68,6 +68,10 @@ CONTROLLER_PARAMETERS = (
     ParameterSpec('actuation_lead', 0.05, 'commands are solved for the target predicted this '
                   "long after now (the steppers' and the base's reaction time)", 's',
                   0.0, 0.5),
+    ParameterSpec('head_command_min_time', 0.02, "shortest time_from_start of a head command; "
+                  'a longer move gets the time its slowest joint needs (its stepper profile), '
+                  "so a joint_trajectory_controller's interpolation never asks more of a joint "
+                  'than it can do', 's', 0.0, 1.0),
     ParameterSpec('velocity_window', 0.3, 'time span of target points the velocity estimate '
                   'is fitted over', 's', 0.05, 2.0),
     ParameterSpec('velocity_deadband', 0.03, 'target speeds below this count as zero (a still '
@@ -116,6 +120,7 @@ class ControllerConfig:
     target_timeout: float = 1.0
     approach_distance: float = 0.6
     actuation_lead: float = 0.05
+    head_command_min_time: float = 0.02
     velocity_window: float = 0.3
     velocity_deadband: float = 0.03
     max_target_speed: float = 2.0

@@ -287,10 +287,10 @@ class GazeControllerNode(Node):
         # Stamp zero: a joint_trajectory_controller starts the point at its arrival, from the
         # joints' measured angles then; the images' stamp stays on gaze/desired_pose.
         q = self.core.measured_head()
-        lead = self.core.cfg.actuation_lead
-        duration = lead if q is None else head_command_time(
+        shortest = self.core.cfg.head_command_min_time
+        duration = shortest if q is None else head_command_time(
             q, self.core.head_velocity, head, self._head_max_velocity,
-            self._head_max_acceleration, lead)
+            self._head_max_acceleration, shortest)
         traj = JointTrajectory()
         traj.joint_names = list(self._head_joint_names)
         point = JointTrajectoryPoint()

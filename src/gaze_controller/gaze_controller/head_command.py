@@ -2,12 +2,13 @@
 
 A head command is one trajectory point for the six head joints with a zero start stamp, so a
 joint_trajectory_controller starts it at its arrival and interpolates from the measured joint
-angles then. Its ``time_from_start`` says when the point is to be reached. The controller solves
-each pose for the target predicted ``actuation_lead`` after now, so that is when the pose is
-due; but a joint cannot be made faster than its stepper: each joint needs at least the time of
+angles then. Its ``time_from_start`` says when the point is to be reached: as soon as the
+joints can, since the pose is already solved for the target predicted at the instant the
+commands act. A joint cannot be made faster than its stepper, so each needs at least the time of
 its time-optimal profile (speed and acceleration limits) from where it is, at the speed it has,
-to rest on its target. The command asks the longer of the two, so the controller never asks a
-joint to move faster than it can and the interpolated reference stays one the steppers follow.
+to rest on its target; the command asks that of its slowest joint, and never less than a
+floor (``head_command_min_time``), so the controller never asks a joint to move faster than it
+can and the interpolated reference stays one the steppers follow.
 """
 
 import math
@@ -19,7 +20,7 @@ from head_kinematics.motion import profile_duration
 __all__ = ['head_command_time']
 
 
-def head_command_time(measured, velocity, target, max_velocity, max_acceleration, lead):
+def head_command_time(measured, velocity, target, max_velocity, max_acceleration, shortest):
     """``time_from_start`` (s) of a head command from ``measured`` to ``target``.
 
     Parameters
@@ -30,8 +31,8 @@ def head_command_time(measured, velocity, target, max_velocity, max_acceleration
         The joints' speeds (rad/s); None or NaN entries count as at rest.
     max_velocity, max_acceleration : array-like (6,)
         The joints' limits, rad/s and rad/s^2 (positive).
-    lead : float
-        The instant (s after now) the pose was solved for: the shortest time given.
+    shortest : float
+        The shortest time (s) given.
     """
     q = np.asarray(measured, dtype=float).reshape(-1)
     goal = np.asarray(target, dtype=float).reshape(-1)
@@ -46,9 +47,10 @@ def head_command_time(measured, velocity, target, max_velocity, max_acceleration
         raise ValueError('measured and target joint angles must be finite')
     if not (np.all(vmax > 0.0) and np.all(amax > 0.0)):
         raise ValueError('max_velocity and max_acceleration must be positive')
-    if not (math.isfinite(lead) and lead >= 0.0):
-        raise ValueError(f'lead must be a non-negative number of seconds, got {lead!r}')
+    if not (math.isfinite(shortest) and shortest >= 0.0):
+        raise ValueError(f'shortest must be a non-negative number of seconds, got '
+                         f'{shortest!r}')
     need = max((profile_duration(x, w, g, vm, am)
                 for x, w, g, vm, am in zip(q, np.clip(v, -vmax, vmax), goal, vmax, amax)),
                default=0.0)
-    return max(float(lead), need)
+    return max(float(shortest), need)

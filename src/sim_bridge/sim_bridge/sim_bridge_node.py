@@ -18,8 +18,10 @@ import time
 import cv2
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.exceptions import InvalidParameterTypeException
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
@@ -227,9 +229,15 @@ class SimBridgeNode(Node):
         }
 
     def _declare_string_list(self, name, description):
-        descriptor = ParameterDescriptor(description=description, read_only=True,
-                                         type=ParameterType.PARAMETER_STRING_ARRAY)
-        value = list(self.declare_parameter(name, [], descriptor).value or [])
+        # Declared by type, without a default: rclpy types an empty list as a byte array.
+        descriptor = ParameterDescriptor(description=description + ' (default: none)',
+                                         read_only=True)
+        try:
+            value = self.declare_parameter(name, Parameter.Type.STRING_ARRAY, descriptor).value
+        except InvalidParameterTypeException as exc:
+            raise ParameterValueError(f'parameter {name!r}: {exc}; expected a list of '
+                                      'names') from None
+        value = list(value or [])
         if not all(isinstance(v, str) and v for v in value):
             raise ParameterValueError(f'parameter {name!r}: value {value!r}: expected a list of '
                                       'non-empty names')
