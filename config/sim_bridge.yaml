@@ -18,6 +18,7 @@ sim_bridge:
     report_stepper_velocity: false
     joint_names: [neck_pan, neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan,
                   right_eye_tilt, left_wheel, right_wheel]
+    controller_rate: 120.0      # Hz, the controller manager's update rate
     # The two joint_trajectory_controllers, with Jazzy's defaults.
     head_controller:
       allow_partial_joints_goal: false

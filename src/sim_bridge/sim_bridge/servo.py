@@ -118,6 +118,8 @@ class PositionServo:
                          self.max_velocity)
         dv = np.clip(wanted - self._velocity, -a * self.dt, a * self.dt)
         self._velocity = self._velocity + dv
+        # Until the controller's next update the reference moves on at its velocity.
+        self._position = self._position + self._rate * self.dt
         return self._velocity.copy()
 
 

@@ -145,6 +145,7 @@ class SimBridgeNode(Node):
             joint_names=p['joint_names'], stepper_velocity=p['report_stepper_velocity'],
             extra_joints=p['extra_joints'], head_controller=controllers['head_controller'],
             wheel_controller=controllers['wheel_controller'],
+            controller_rate=p['controller_rate'],
             target_type=p['target_type'], scenario=p['scenario'],
             scenario_params={
                 'orbit': {'lead_in': p['orbit_lead_in']},
@@ -182,6 +183,10 @@ class SimBridgeNode(Node):
                                         "per simulated second of the wheels' broadcaster",
                                         unit='Hz', min_value=10.0, max_value=1000.0,
                                         read_only=True),
+            'controller_rate': d('controller_rate', 120.0, "The controller manager's update "
+                                 'rate: the two joint_trajectory_controllers read the joints and '
+                                 'command the drivers this often', unit='Hz', min_value=10.0,
+                                 max_value=1000.0, read_only=True),
             'report_stepper_velocity': d('report_stepper_velocity', False, 'The steppers '
                                          'report a velocity; false: NaN, as open-loop steppers '
                                          'with a position state interface only', read_only=True),

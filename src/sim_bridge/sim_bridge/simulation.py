@@ -97,22 +97,28 @@ class Simulation:
         Further joints the broadcaster reports (casters, a torso): position 0, the rest NaN.
     head_controller, wheel_controller : JtcParams
         The two joint_trajectory_controllers' parameters (Jazzy's defaults by default).
+    controller_rate : float
+        The controller manager's update rate (Hz): the controllers read the joints, sample
+        their trajectories and command the drivers this often; the drivers run at the physics
+        rate in between.
     """
 
     def __init__(self, description=None, physics_rate=240.0, camera_rate=30.0,
                  joint_state_rate=120.0, clock_rate=120.0, target_type='sphere',
                  scenario='static', scenario_params=None, joint_state_layout='single',
                  wheel_joint_state_rate=50.0, joint_names=None, stepper_velocity=False,
-                 extra_joints=(), head_controller=JtcParams(), wheel_controller=JtcParams()):
+                 extra_joints=(), head_controller=JtcParams(), wheel_controller=JtcParams(),
+                 controller_rate=120.0):
         for name, rate in (('physics_rate', physics_rate), ('camera_rate', camera_rate),
                            ('joint_state_rate', joint_state_rate), ('clock_rate', clock_rate),
-                           ('wheel_joint_state_rate', wheel_joint_state_rate)):
+                           ('wheel_joint_state_rate', wheel_joint_state_rate),
+                           ('controller_rate', controller_rate)):
             if not (math.isfinite(rate) and rate > 0.0):
                 raise ValueError(f'{name} must be a positive rate in Hz, got {rate!r}')
         if joint_state_layout not in JOINT_STATE_LAYOUTS:
             raise ValueError(f'joint_state_layout must be one of {JOINT_STATE_LAYOUTS}, got '
                              f'{joint_state_layout!r}')
-        rates = [camera_rate, joint_state_rate, clock_rate]
+        rates = [camera_rate, joint_state_rate, clock_rate, controller_rate]
         if joint_state_layout == 'split':
             rates.append(wheel_joint_state_rate)
         if physics_rate < max(rates):
@@ -140,10 +146,11 @@ class Simulation:
         self.stepper = StepperBank.from_description(self.description, HEAD_JOINTS, dt=self.dt)
         self.head_controller = JointTrajectoryController(
             names[:6], head_controller, has_velocity_state=self.stepper_velocity,
-            name='head_controller', update_period=self.dt)
+            name='head_controller', update_period=1.0 / controller_rate)
         self.wheel_controller = JointTrajectoryController(
             names[6:], wheel_controller, has_velocity_state=True, name='wheel_controller',
-            update_period=self.dt, angle_wraparound=None)
+            update_period=1.0 / controller_rate, angle_wraparound=None)
+        self._controllers = Ticker(1.0 / controller_rate)
         spec = [self.description.joint(n) for n in HEAD_JOINTS]
         self._head_lower = np.array([j.lower for j in spec])
         self._head_upper = np.array([j.upper for j in spec])
@@ -256,17 +263,20 @@ class Simulation:
     def step(self):
         """Advance one physics step; returns the :class:`Due` publications of the new instant.
 
-        The controllers update at the start of the step from the state measured then (the
-        controller manager's read, update, write), the steppers and wheel servos follow their
-        output during it. The head joints stay where the steppers were at the start of the step
-        and are put where they are at its end (kinematic).
+        The controllers update at the start of the step when their update is due (the
+        controller manager's read, update, write, at ``controller_rate``), from the state
+        measured then; the steppers and wheel servos follow their output every step. The head
+        joints stay where the steppers were at the start of the step and are put where they
+        are at its end (kinematic).
         """
         now = self.time
-        q, qd = self.world.joint_positions(), self.world.joint_velocities()
-        head = self.head_controller.update(now, q[:6], qd[:6] if self.stepper_velocity else None)
-        self.stepper.command(head.positions, head.velocities)
-        wheels = self.wheel_controller.update(now, q[6:8], qd[6:8])
-        self.world.set_wheel_reference(wheels.positions, wheels.velocities)
+        if self._controllers.due(now):
+            q, qd = self.world.joint_positions(), self.world.joint_velocities()
+            head = self.head_controller.update(now, q[:6],
+                                               qd[:6] if self.stepper_velocity else None)
+            self.stepper.command(head.positions, head.velocities)
+            wheels = self.wheel_controller.update(now, q[6:8], qd[6:8])
+            self.world.set_wheel_reference(wheels.positions, wheels.velocities)
         self._step_index += 1
         self.time = self._step_index * self.dt
         self.world.step(head=self.stepper.advance())

@@ -16,7 +16,6 @@ reaches 200 deg/s at mid-way); a move of d >= v^2 / a takes d / v + v / a
 (:func:`~head_kinematics.motion.move_duration`).
 """
 
-import math
 
 import numpy as np
 
@@ -110,31 +109,30 @@ class StepperBank:
 
         Returns the names whose command lay outside the range and was clamped.
         """
+        values, rate = self._targets.copy(), self._servo.rate
         if isinstance(targets, dict):
-            items = [(self._index[name], float(value)) for name, value in targets.items()]
-            rates = {self._index[k]: float(v) for k, v in (velocities or {}).items()}
+            for name, value in targets.items():
+                values[self._index[name]] = float(value)
+                rate[self._index[name]] = 0.0
+            for name, value in (velocities or {}).items():
+                rate[self._index[name]] = float(value)
         else:
             values = np.asarray(targets, dtype=float).reshape(-1)
             if values.size != len(self.names):
                 raise ValueError(f'need {len(self.names)} targets, got {values.size}')
-            items = list(enumerate(values))
-            rates = ({} if velocities is None else
-                     dict(enumerate(np.asarray(velocities, dtype=float).reshape(-1))))
-        clamped = []
-        rate = self._servo.rate
-        for i, value in items:
-            if not math.isfinite(value) or not math.isfinite(rates.get(i, 0.0)):
-                raise ValueError(f'command of {self.names[i]} is not finite')
-            if value < self.lower[i] or value > self.upper[i]:
-                clamped.append(self.names[i])
-            inside = min(max(value, self.lower[i]), self.upper[i])
-            self._targets[i] = float(np.clip(np.round(inside / self.step[i]) * self.step[i],
-                                             self._lowest[i], self._highest[i]))
-            # A command at a limit stops there: no speed carries past it.
-            within = self._lowest[i] < self._targets[i] < self._highest[i]
-            rate[i] = rates.get(i, 0.0) if within else 0.0
-        self._servo.set_reference(self._targets, rate)
-        return clamped
+            rate = (np.zeros(values.size) if velocities is None
+                    else np.asarray(velocities, dtype=float).reshape(-1))
+        bad = ~(np.isfinite(values) & np.isfinite(rate))
+        if np.any(bad):
+            raise ValueError(f'command of {self.names[int(np.argmax(bad))]} is not finite')
+        outside = (values < self.lower) | (values > self.upper)
+        inside = np.minimum(np.maximum(values, self.lower), self.upper)
+        self._targets = np.minimum(np.maximum(np.round(inside / self.step) * self.step,
+                                              self._lowest), self._highest)
+        # A command at a limit stops there: no speed carries past it.
+        within = (self._lowest < self._targets) & (self._targets < self._highest)
+        self._servo.set_reference(self._targets, np.where(within, rate, 0.0))
+        return [n for n, o in zip(self.names, outside) if o]
 
     def advance(self):
         """Step the drivers through one period ``dt``; returns the new :meth:`state`."""
