@@ -6,7 +6,7 @@
 # stop_deceleration to 90 % of their ramp (3.375 of 3.75 m/s^2 at the rim: a stop from 0.5 m/s
 # takes 0.15 s, 3.7 cm; the rest is the wheel servo's to correct its tracking with). Set them
 # here only to go below that.
-base_driver:
+/**/base_driver:
   ros__parameters:
     use_sim_time: true
     base_frame: base_link         # goals must be stamped in it; odom's child frame

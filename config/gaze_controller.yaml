@@ -2,7 +2,7 @@
 # it. Units in brackets; the node refuses values outside the ranges of each parameter's
 # description (`ros2 param describe`). mode, strategy, eye_policy and the thresholds can be
 # changed at run time.
-gaze_controller:
+/**/gaze_controller:
   ros__parameters:
     use_sim_time: true
     mode: track                      # track | approach | idle

@@ -1,4 +1,4 @@
-head_state_publisher:
+/**/head_state_publisher:
   ros__parameters:
     use_sim_time: true
     # Frame of the published camera poses and fixation point (the robot base frame).

@@ -2,7 +2,7 @@
 # everything with simulated time), so it does not itself run on simulated time. Its command
 # topics act as Jazzy joint_trajectory_controllers (head_controller, wheel_controller) and its
 # joint_states as joint_state_broadcasters publish them.
-sim_bridge:
+/**/sim_bridge:
   ros__parameters:
     use_sim_time: false
     scenario: static            # static | orbit | approach | step (settable at run time)

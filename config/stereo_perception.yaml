@@ -1,7 +1,7 @@
 # stereo_perception: finds the target in both images and triangulates it with the head joint
 # angles interpolated at the images' stamp. Units in brackets; the node refuses values outside
 # the ranges given in each parameter's description.
-stereo_perception:
+/**/stereo_perception:
   ros__parameters:
     use_sim_time: true
     detector: color_blob            # color_blob (red sphere) | checkerboard

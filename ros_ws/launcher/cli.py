@@ -48,9 +48,7 @@ def build_parser():
                    help='ROS_DOMAIN_ID of the nodes (default: inherited)')
     p.add_argument('--namespace', default='', metavar='NS',
                    help='ROS namespace of every node (-r __ns:=NS), for example /robot1: '
-                        'the topics and services follow it, the sim clock stays /clock; '
-                        'the nodes get copies of their parameter files keyed /**/<node> '
-                        '(in DIR/params with --log-dir, else in a temporary folder) '
+                        'the topics and services follow it, the sim clock stays /clock '
                         '(default: the root namespace)')
     p.add_argument('--log-dir', default=None, metavar='DIR',
                    help="also write each node's output to DIR/<node>.log")
@@ -90,9 +88,7 @@ def main(argv=None):
             env['ROS_DOMAIN_ID'] = str(args.domain_id)
         specs = node_specs(args.nodes or None, params=params, remaps=remaps,
                            params_files=params_files, env=env, suite=suite,
-                           namespace=args.namespace,
-                           params_dir=(os.path.join(args.log_dir, 'params') if args.log_dir
-                                       else None))
+                           namespace=args.namespace)
     except (ValueError, FileNotFoundError) as exc:
         parser.print_usage(sys.stderr)
         print(f'launcher: error: {exc}', file=sys.stderr)

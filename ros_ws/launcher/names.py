@@ -4,14 +4,13 @@ resolved in a namespace. No ROS import.
 Every topic and service of the suite is relative, so ``-r __ns:=/robot1`` moves all of them
 under ``/robot1``; absolute names (the simulator's ``/clock``) stay where they are. Parameter
 files are different: ROS matches a file's top-level key against the node's full name, so
-``sim_bridge:`` applies to ``/sim_bridge`` only, not to ``/robot1/sim_bridge``
-(:func:`params_for_any_namespace` rewrites the key to ``/**/sim_bridge:``, which matches both).
+``sim_bridge:`` applies to ``/sim_bridge`` only, not to ``/robot1/sim_bridge``; the files in
+``config/`` are keyed ``/**/sim_bridge:``, which matches both.
 """
 
 import re
 
-__all__ = ['NAMESPACE_MAX_LENGTH', 'normalize_namespace', 'resolve_name', 'namespace_args',
-           'params_for_any_namespace']
+__all__ = ['NAMESPACE_MAX_LENGTH', 'normalize_namespace', 'resolve_name', 'namespace_args']
 
 #: Longest namespace rmw accepts (``RMW_NAMESPACE_MAX_LENGTH``), characters with the leading '/'.
 NAMESPACE_MAX_LENGTH = 245
@@ -79,13 +78,3 @@ def namespace_args(namespace):
     :func:`normalize_namespace`)."""
     ns = normalize_namespace(namespace)
     return ['-r', f'__ns:={ns}'] if ns else []
-
-
-def params_for_any_namespace(text, node):
-    """The text of a parameter file with the section of ``node`` keyed ``/**/<node>:``.
-
-    A top-level key ``<node>:`` matches the node only in the root namespace; ``/**/<node>:``
-    matches it in any namespace (the root included). Everything else is kept as it is, byte
-    for byte: other keys, absolute keys (``/**:``, ``/robot1/<node>:``), comments, values.
-    """
-    return re.sub(rf'^{re.escape(node)}([ \t]*):', rf'/**/{node}\1:', text, flags=re.M)

@@ -8,19 +8,16 @@ copy whose ``<node>:`` section is keyed ``/**/<node>:`` (ROS matches the key aga
 full name, so ``<node>:`` would be ignored under ``/robot1``).
 """
 
-import atexit
 import os
 from pathlib import Path
-import shutil
-import tempfile
 
 import yaml
 
-from .names import namespace_args, params_for_any_namespace
+from .names import namespace_args
 from .supervisor import ProcessSpec
 
 __all__ = ['REPO', 'CONFIG', 'NodeEntry', 'load_suite', 'executable_path', 'format_value',
-           'parse_assignment', 'params_file_in_namespace', 'node_command', 'node_specs']
+           'parse_assignment', 'node_command', 'node_specs']
 
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config'
@@ -127,41 +124,17 @@ def parse_assignment(text, node_names):
     return node, left, value
 
 
-def params_file_in_namespace(path, node, folder):
-    """``path``, or its copy ``<folder>/<node>.yaml`` with the ``<node>:`` section keyed
-    ``/**/<node>:`` (:func:`launcher.names.params_for_any_namespace`) when the file has one."""
-    text = Path(path).read_text(encoding='utf-8')
-    keyed = params_for_any_namespace(text, node)
-    if keyed == text:
-        return path
-    folder = Path(folder)
-    folder.mkdir(parents=True, exist_ok=True)
-    copy = folder / f'{node}.yaml'
-    copy.write_text(keyed, encoding='utf-8')
-    return copy
-
-
-def _temporary_folder():
-    folder = tempfile.mkdtemp(prefix='launcher_params_')
-    atexit.register(shutil.rmtree, folder, ignore_errors=True)
-    return folder
-
-
-def node_command(entry, params=None, remaps=None, params_file='entry', namespace='',
-                 params_dir=None):
+def node_command(entry, params=None, remaps=None, params_file='entry', namespace=''):
     """The argv list of one node: executable, ``--ros-args``, params file, ``-p``, ``-r``, and
     ``-r __ns:=<namespace>`` unless ``namespace`` is the root (``''`` or ``'/'``; see
     :func:`launcher.names.normalize_namespace`, which raises ``ValueError`` for an invalid one).
 
-    In a namespace the parameter file is replaced by its copy in ``params_dir`` (default: a
-    temporary folder removed when the process exits), see :func:`params_file_in_namespace`.
+    The parameter files of ``config/`` are keyed ``/**/<node>:``, so they apply in any
+    namespace; a file keyed ``<node>:`` applies only in the root namespace, as ROS matches it.
     """
     ns_args = namespace_args(namespace)
     cmd = [str(executable_path(entry.package, entry.executable)), '--ros-args']
     params_file = entry.params_file if params_file == 'entry' else params_file
-    if params_file and ns_args:
-        params_file = params_file_in_namespace(params_file, entry.name,
-                                               params_dir or _temporary_folder())
     if params_file:
         cmd += ['--params-file', str(params_file)]
     merged = dict(entry.params)
@@ -176,18 +149,15 @@ def node_command(entry, params=None, remaps=None, params_file='entry', namespace
 
 
 def node_specs(names=None, *, params=None, remaps=None, params_files=None, env=None,
-               suite=None, namespace='', params_dir=None):
+               suite=None, namespace=''):
     """:class:`ProcessSpec` list for ``names`` (default: every node of the suite, in order).
 
     ``params`` and ``remaps`` are ``{node: {key: value}}``; the key ``'*'`` applies to all.
     ``params_files`` is ``{node: path}`` replacing ``config/<node>.yaml``. ``namespace`` puts
-    every node under it (``'/robot1'``; ``''`` is the root namespace); their parameter files
-    are then copied to ``params_dir`` (default: a temporary folder removed at exit) with the
-    node's section keyed for any namespace (see :func:`node_command`).
+    every node under it (``'/robot1'``; ``''`` is the root namespace; see :func:`node_command`).
     """
-    if namespace_args(namespace) and params_dir is None:
-        # checked first, so that an invalid namespace fails before any executable is looked up
-        params_dir = _temporary_folder()
+    # checked first, so that an invalid namespace fails before any executable is looked up
+    namespace_args(namespace)
     suite = suite or load_suite()
     names = list(names) if names else list(suite)
     unknown = [n for n in names if n not in suite]
@@ -203,6 +173,6 @@ def node_specs(names=None, *, params=None, remaps=None, params_files=None, env=N
         r = dict(remaps.get('*', {}))
         r.update(remaps.get(name, {}))
         pf = (params_files or {}).get(name, 'entry')
-        specs.append(ProcessSpec(name, node_command(entry, p, r, pf, namespace, params_dir),
+        specs.append(ProcessSpec(name, node_command(entry, p, r, pf, namespace),
                                  dict(env or {})))
     return specs

@@ -302,9 +302,7 @@ def main(argv=None):
 
     nodes = list(READY_CHECKS)
     params, gaze_mode = _params(args)
-    # In a namespace the nodes get copies of their parameter files (keyed for any namespace),
-    # kept with the run so that the command lines in scenario.yaml stay valid.
-    specs = node_specs(nodes, params=params, namespace=namespace, params_dir=out / 'params',
+    specs = node_specs(nodes, params=params, namespace=namespace,
                        env={'ROS_DOMAIN_ID': str(domain), 'RCUTILS_COLORIZED_OUTPUT': '0'})
     log = LaunchLog(out / 'launch.log', term)
     sup = Supervisor(specs, restart=args.restart, sink=log)
@@ -467,18 +465,11 @@ Files
   scenario.yaml                this run's settings, node command lines, topics recorded
   launch.log                   every node's output, prefixed with its name
   recording/                   rosbag2 recording, MCAP storage, every topic
-{_params_line(namespace)}
+
 Open the recording with `ros2 bag info recording` / `ros2 bag play recording` on a ROS 2 Jazzy
 install, or with Foxglove (open recording/recording_0.mcap). Images were recorded {images}
 as sensor_msgs/Image (rgb8); the MCAP chunks are LZ4-compressed.
 """)
-
-
-def _params_line(namespace):
-    if not namespace:
-        return ''
-    return (f"  params/                      the nodes' parameter files, run under {namespace}\n"
-            "                               (each node's section keyed /**/<node>)\n")
 
 
 _SCENARIO_TEXT = {

@@ -19,15 +19,13 @@ import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from support.groundtruth import pose_to_matrix, yaw_of
-from support.rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, wait_for
+from support.rosgraph import node_parameters, NodeProcess, new_domain_id, Probe, wait_for
 from trajectory_msgs.msg import JointTrajectory
-import yaml
 
 pytestmark = pytest.mark.integration
 
 BASE = load_description().base
-with open(CONFIG / 'base_driver.yaml', encoding='utf-8') as _f:
-    PARAMS = yaml.safe_load(_f)['base_driver']['ros__parameters']
+PARAMS = node_parameters('base_driver')
 # Parameters the checks below depend on, as the node runs them (file, else node default).
 CMD_VEL_TIMEOUT = PARAMS.get('cmd_vel_timeout', 0.5)
 STOP_DECELERATION = PARAMS.get('stop_deceleration', default_stop_deceleration(BASE))

@@ -25,10 +25,10 @@ from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
-import yaml
 
 from .groundtruth import head_joints, model, target_in_base, yaw_of
-from .rosgraph import CONFIG, NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
+from .rosgraph import (node_parameters, NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS,
+                       wait_for)
 
 DESC = load_description()
 CAM = DESC.cameras['left']
@@ -36,8 +36,7 @@ CX, CY = CAM.cx, CAM.cy
 WIDTH, HEIGHT = CAM.width, CAM.height
 EYE_HEIGHT = 1.25
 STEP_PX = CAM.fx * DESC.joints['left_eye_pan'].step  # image motion of one step, ~0.44 px
-with open(CONFIG / 'gaze_controller.yaml', encoding='utf-8') as _f:
-    GAZE = yaml.safe_load(_f)['gaze_controller']['ros__parameters']
+GAZE = node_parameters('gaze_controller')
 NECK = [HEAD_JOINTS.index('neck_pan'), HEAD_JOINTS.index('neck_tilt')]
 EYE_PANS = [HEAD_JOINTS.index('left_eye_pan'), HEAD_JOINTS.index('right_eye_pan')]
 PLOTS = os.environ.get('GAZE_TEST_PLOTS')

@@ -7,9 +7,9 @@
 * :class:`Probe` is an rclpy node in its own Context, spinning in a thread, with waits on
   matched endpoints and on predicates: never a fixed sleep.
 
-Both take ``namespace=`` (``'/robot1'``): the node runs with ``-r __ns:=/robot1`` (and a copy
-of its parameter file keyed ``/**/<node>:``, since ``<node>:`` matches only ``/<node>``) and the
-probe lives in the same namespace, so the tests' relative names (``joint_states``,
+Both take ``namespace=`` (``'/robot1'``): the node runs with ``-r __ns:=/robot1`` (its file in
+``config/`` is keyed ``/**/<node>:``, so it applies there too) and the probe lives in the same
+namespace, so the tests' relative names (``joint_states``,
 ``sim_bridge/reset``) follow. The simulator's clock is ``/clock`` in any namespace: a probe in a
 namespace records it as ``'/clock'``, not ``'clock'``.
 """
@@ -17,7 +17,6 @@ namespace records it as ``'/clock'``, not ``'clock'``.
 import itertools
 import os
 from pathlib import Path
-import re
 import signal
 import subprocess
 import threading
@@ -113,13 +112,6 @@ class NodeProcess:
         cmd = [str(executable_path(package, executable)), '--ros-args']
         LOG_DIR.mkdir(parents=True, exist_ok=True)
         self.log_path = LOG_DIR / f'{self.name}_{domain_id}_{os.getpid()}.log'
-        if params_file and self.namespace:
-            text = Path(params_file).read_text(encoding='utf-8')
-            keyed = re.sub(rf'^{re.escape(self.name)}([ \t]*):', rf'/**/{self.name}\1:', text,
-                           flags=re.M)
-            if keyed != text:
-                params_file = self.log_path.with_suffix('.params.yaml')
-                params_file.write_text(keyed, encoding='utf-8')
         if params_file:
             cmd += ['--params-file', str(params_file)]
         for key, value in (params or {}).items():
@@ -297,6 +289,13 @@ def wait_for(predicate, timeout, what='condition', period=0.02):
     if predicate():
         return
     raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
+
+
+def node_parameters(node):
+    """The ``ros__parameters`` of ``config/<node>.yaml`` (keyed ``/**/<node>``)."""
+    import yaml
+    with open(CONFIG / f'{node}.yaml', encoding='utf-8') as f:
+        return yaml.safe_load(f)[f'/**/{node}']['ros__parameters']
 
 
 def parameter_value(value):

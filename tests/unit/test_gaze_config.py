@@ -9,16 +9,14 @@ from gaze_controller.geometry import HeadGeometry
 from gaze_controller.strategy import load_strategies
 from head_kinematics.robot_model import HeadModel
 import pytest
-from support.rosgraph import CONFIG
-import yaml
+from support.rosgraph import node_parameters
 
 NODE_LEVEL = {'use_sim_time', 'mode', 'strategy', 'eye_policy', 'base_frame', 'status_rate',
               'search_rate', 'joint_names'}
 
 
 def flat_params():
-    with open(CONFIG / 'gaze_controller.yaml', encoding='utf-8') as f:
-        raw = yaml.safe_load(f)['gaze_controller']['ros__parameters']
+    raw = node_parameters('gaze_controller')
     out = {}
     for key, value in raw.items():
         if isinstance(value, dict):

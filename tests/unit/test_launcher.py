@@ -367,13 +367,9 @@ def test_cli_puts_every_node_in_the_namespace_with_its_parameters(tmp_path):
     for name, cmd in lines.items():
         argv = cmd.split()
         assert argv[-2:] == ['-r', '__ns:=/robot1'], cmd
+        # its file as it is: config/ keys it for the node in any namespace
         params = Path(argv[argv.index('--params-file') + 1])
-        assert params.parent == tmp_path / 'params'
-        # the same file, only its node's section keyed for any namespace
-        old = (REPO / 'config' / f'{name}.yaml').read_text(encoding='utf-8').splitlines()
-        new = params.read_text(encoding='utf-8').splitlines()
-        assert len(new) == len(old)
-        assert [(a, b) for a, b in zip(old, new) if a != b] == [(f'{name}:', f'/**/{name}:')]
+        assert params == REPO / 'config' / f'{name}.yaml'
     assert 'target/point:=target/other' in lines['gaze_controller']
 
 
@@ -392,18 +388,15 @@ def test_cli_refuses_an_invalid_namespace():
     assert out.stdout == ''
 
 
-def test_a_namespaced_node_gets_its_parameter_file(tmp_path):
-    """rcl matches a parameter file's keys against the node's full name: the file as it is
-    misses the node under a namespace, the launcher's copy reaches it."""
+def test_a_namespaced_node_gets_a_parameter_file_keyed_for_any_namespace(tmp_path):
+    """rcl matches a parameter file's keys against the node's full name: ``<node>:`` misses
+    the node under a namespace, ``/**/<node>:`` (as config/ keys its files) reaches it there
+    and in the root namespace."""
     pytest.importorskip('rclpy')
-    from launcher.suite import params_file_in_namespace
     from support.rosgraph import new_domain_id
-    original = tmp_path / 'probe_node.yaml'
-    original.write_text('# comment\nprobe_node:\n  ros__parameters:\n    answer: 42\n'
-                        'other_node:\n  ros__parameters:\n    answer: 7\n')
-    copy = params_file_in_namespace(original, 'probe_node', tmp_path / 'params')
-    assert copy == tmp_path / 'params' / 'probe_node.yaml'
-    assert copy.read_text() == original.read_text().replace('\nprobe_node:', '\n/**/probe_node:')
+    plain, keyed = tmp_path / 'plain.yaml', tmp_path / 'keyed.yaml'
+    plain.write_text('probe_node:\n  ros__parameters:\n    answer: 42\n')
+    keyed.write_text('/**/probe_node:\n  ros__parameters:\n    answer: 42\n')
     script = textwrap.dedent("""
         import sys, rclpy
         from rclpy.node import Node
@@ -423,9 +416,7 @@ def test_a_namespaced_node_gets_its_parameter_file(tmp_path):
         assert out.returncode == 0, out.stderr
         return out.stdout.split()
 
-    assert run(original) == ['/probe_node', '42']
-    assert run(original, '-r', '__ns:=/robot1') == ['/robot1/probe_node', '0']   # missed
-    assert run(copy, '-r', '__ns:=/robot1') == ['/robot1/probe_node', '42']
-    assert run(copy) == ['/probe_node', '42']
-    # a file already keyed for any namespace is used as it is
-    assert params_file_in_namespace(copy, 'probe_node', tmp_path / 'again') == copy
+    assert run(plain) == ['/probe_node', '42']
+    assert run(plain, '-r', '__ns:=/robot1') == ['/robot1/probe_node', '0']   # missed
+    assert run(keyed, '-r', '__ns:=/robot1') == ['/robot1/probe_node', '42']
+    assert run(keyed) == ['/probe_node', '42']

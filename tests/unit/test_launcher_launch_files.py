@@ -10,6 +10,7 @@ import re
 import sys
 
 import pytest
+import yaml
 
 REPO = Path(__file__).resolve().parents[2]
 NODES = {  # node -> (package, executable)
@@ -111,45 +112,11 @@ def test_every_launch_file_takes_a_namespace(path):
     assert ast.literal_eval(defaults['default_value']) == ''
     (node_call,) = calls(tree, 'Node')
     assert ast.unparse(node_call['namespace']) == "LaunchConfiguration('namespace')"
-    # the node gets its parameter file through ParamsForAnyNamespace, not as it is
-    assert "LaunchConfiguration('params_file')" not in ast.unparse(node_call['parameters'])
-    (wrap,) = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
-               and getattr(n.func, 'id', '') == 'ParamsForAnyNamespace']
-    assert ast.unparse(wrap.args[0]) in ("LaunchConfiguration('params_file')", 'params_file')
 
 
-class _Substitution:
-    def __init__(self):
-        pass
-
-
-def _params_class(path):
-    """The launch file's ``ParamsForAnyNamespace``, run with stand-ins for ``launch``."""
-    tree = ast.parse(path.read_text())
-    (cls,) = [n for n in tree.body if isinstance(n, ast.ClassDef)
-              and n.name == 'ParamsForAnyNamespace']
-    import re as re_module
-    import tempfile
-    scope = {'Substitution': _Substitution, 'Path': Path, 're': re_module,
-             'tempfile': tempfile,
-             'normalize_to_list_of_substitutions': lambda value: [value],
-             'perform_substitutions': lambda context, subs: ''.join(map(str, subs))}
-    exec(compile(ast.Module(body=[cls], type_ignores=[]), str(path), 'exec'), scope)
-    return scope['ParamsForAnyNamespace']
-
-
-@pytest.mark.parametrize('path', LAUNCH_FILES, ids=lambda p: p.name)
-def test_launch_files_key_the_parameter_file_as_the_launcher_does(path, tmp_path):
-    from launcher.names import params_for_any_namespace
-    cls = _params_class(path)
+def test_the_parameter_files_apply_in_any_namespace():
+    """ROS matches a parameter file's keys against the node's full name: ``<node>:`` is only
+    ``/<node>``; ``/**/<node>:`` is the node in any namespace, the root included."""
     for node in NODES:
-        config = REPO / 'config' / f'{node}.yaml'
-        copy = Path(cls(str(config), node).perform(context=None))
-        assert copy != config
-        assert copy.read_text() == params_for_any_namespace(config.read_text(), node)
-        assert f'/**/{node}:' in copy.read_text()
-        copy.unlink()
-        # a file keyed for any namespace already is passed on as it is
-        keyed = tmp_path / f'{node}.yaml'
-        keyed.write_text(params_for_any_namespace(config.read_text(), node))
-        assert cls(str(keyed), node).perform(context=None) == str(keyed)
+        data = yaml.safe_load((REPO / 'config' / f'{node}.yaml').read_text())
+        assert list(data) == [f'/**/{node}'], list(data)

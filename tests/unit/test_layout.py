@@ -66,5 +66,6 @@ def test_package_is_a_standard_ament_python_package(package):
 def test_every_node_has_a_parameter_file(node):
     import yaml
     data = yaml.safe_load((REPO / 'config' / f'{node}.yaml').read_text())
-    assert list(data) == [node]
-    assert 'ros__parameters' in data[node]
+    # Keyed for the node in any namespace (a plain '<node>:' is only the root namespace's).
+    assert list(data) == [f'/**/{node}']
+    assert 'ros__parameters' in data[f'/**/{node}']

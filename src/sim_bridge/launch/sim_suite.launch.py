@@ -11,8 +11,8 @@ The same as the suite's own launcher (``python ros_ws/launcher``), on a ROS 2 Ja
   ``with_base_driver``, ``with_head_state_publisher`` (all ``true``): start any subset, for
   example ``with_sim_bridge:=false`` on the real robot;
 * ``namespace`` (default empty: the root namespace): every node runs under it, and so do all
-  the suite's topics and services, which are relative; the simulator's clock stays ``/clock``.
-  The parameter files apply in any namespace (:class:`ParamsForAnyNamespace`);
+  the suite's topics and services, which are relative; the simulator's clock stays ``/clock``;
+  the parameter files in ``config/`` are keyed ``/**/<node>:``, so they apply there too;
 * a node that dies is reported with its exit code; with ``restart:=true`` it is restarted,
   otherwise the launch stops everything (Ctrl-C stops everything too: SIGINT, then SIGTERM,
   then SIGKILL).
@@ -22,9 +22,6 @@ the files; their defaults are the files' defaults).
 """
 
 import os
-from pathlib import Path
-import re
-import tempfile
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
@@ -32,9 +29,7 @@ from launch.actions import DeclareLaunchArgument, EmitEvent, LogInfo, RegisterEv
 from launch.conditions import IfCondition, UnlessCondition
 from launch.event_handlers import OnProcessExit
 from launch.events import Shutdown
-from launch.substitution import Substitution
 from launch.substitutions import LaunchConfiguration
-from launch.utilities import normalize_to_list_of_substitutions, perform_substitutions
 from launch_ros.actions import Node
 
 # node name -> (package, executable, parameter overrides from launch arguments)
@@ -45,34 +40,6 @@ NODES = {
     'base_driver': ('base_driver', 'base_driver', []),
     'head_state_publisher': ('head_kinematics', 'head_state_publisher', []),
 }
-
-
-class ParamsForAnyNamespace(Substitution):
-    """The parameter file with the node's section keyed ``/**/<node>:`` (a temporary copy).
-
-    ROS matches a parameter file's keys against the node's full name: ``<node>:`` applies to
-    ``/<node>`` only, so under ``namespace:=/robot1`` the node would start without its file.
-    ``/**/<node>:`` matches the node in any namespace, the root included.
-    """
-
-    def __init__(self, params_file, node):
-        super().__init__()
-        self._params_file = normalize_to_list_of_substitutions(params_file)
-        self._node = node
-
-    def describe(self):
-        return f'ParamsForAnyNamespace({self._node!r})'
-
-    def perform(self, context):
-        path = perform_substitutions(context, self._params_file)
-        text = Path(path).read_text(encoding='utf-8')
-        keyed = re.sub(rf'^{self._node}([ \t]*):', rf'/**/{self._node}\1:', text, flags=re.M)
-        if keyed == text:
-            return path
-        with tempfile.NamedTemporaryFile('w', prefix=f'{self._node}_params_', suffix='.yaml',
-                                         delete=False) as out:
-            out.write(keyed)
-        return out.name
 
 
 def _stop_on_crash(name):
@@ -109,7 +76,7 @@ def generate_launch_description():
                                              description=f'start {name}'))
         params_file = os.path.join(get_package_share_directory(package), 'config',
                                    f'{name}.yaml')
-        parameters = [ParamsForAnyNamespace(params_file, name)]
+        parameters = [params_file]
         if overrides:
             parameters.append({key: LaunchConfiguration(key) for key in overrides})
         node = Node(
