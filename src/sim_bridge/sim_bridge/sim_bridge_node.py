@@ -332,14 +332,19 @@ class SimBridgeNode(Node):
         if left is not None:
             self._time_left[controller] = min(self._time_left.get(controller, math.inf), left)
 
-    def _on_hold_wheels(self, request, response):
+    def _in_loop(self, action, timeout=5.0):
+        """Run ``action`` in the simulation loop's thread; True once it ran within ``timeout``
+        seconds (the loop owns the physics: a service callback must not touch it)."""
         done = threading.Event()
 
-        def hold():
-            self.sim.hold_wheels(request.data)
+        def run():
+            action()
             done.set()
-        self._inbox.append(hold)
-        response.success = done.wait(5.0)
+        self._inbox.append(run)
+        return done.wait(timeout)
+
+    def _on_hold_wheels(self, request, response):
+        response.success = self._in_loop(lambda: self.sim.hold_wheels(request.data))
         response.message = (('wheels held' if request.data else 'wheels released')
                             if response.success else 'the simulation loop did not respond')
         if response.success:
@@ -360,13 +365,7 @@ class SimBridgeNode(Node):
         self._inbox.append(lambda: self.sim.set_target_override(xyz))
 
     def _on_reset(self, request, response):
-        done = threading.Event()
-
-        def reset():
-            self.sim.reset()
-            done.set()
-        self._inbox.append(reset)
-        response.success = done.wait(5.0)
+        response.success = self._in_loop(self.sim.reset)
         response.message = ('world reset: robot at the origin, head home, scenario restarted'
                             if response.success else 'the simulation loop did not respond')
         if response.success:

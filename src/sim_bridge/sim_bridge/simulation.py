@@ -151,9 +151,6 @@ class Simulation:
             names[6:], wheel_controller, has_velocity_state=True, name='wheel_controller',
             update_period=1.0 / controller_rate, angle_wraparound=None)
         self._controllers = Ticker(1.0 / controller_rate)
-        spec = [self.description.joint(n) for n in HEAD_JOINTS]
-        self._head_lower = np.array([j.lower for j in spec])
-        self._head_upper = np.array([j.upper for j in spec])
         self.scenario_params = {k: dict(v) for k, v in (scenario_params or {}).items()}
         unknown = set(self.scenario_params) - set(SCENARIOS)
         if unknown:
@@ -208,7 +205,7 @@ class Simulation:
         for point in msg.points:
             for name, value in zip(msg.joint_names, point.positions):
                 i = index[name]
-                if not self._head_lower[i] <= value <= self._head_upper[i]:
+                if not self.stepper.lower[i] <= value <= self.stepper.upper[i]:
                     clamped.add(name)
         return None, sorted(clamped)
 
