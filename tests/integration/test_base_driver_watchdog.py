@@ -10,85 +10,25 @@ start-up.
 import math
 import os
 import signal
-import threading
 
 from base_driver.diff_drive import DiffDrive
 from base_driver.odometry import Odometry as WheelOdometry
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from head_kinematics.description import ALL_JOINTS, load_description
+from head_kinematics.description import load_description
 from head_kinematics.ros_utils import stamp_to_sec
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
+from support.fake_wheels import wait_idle, Wheels
 from support.groundtruth import pose_to_matrix
 from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
-from support.trajectory_reference import TrajectoryReference
-from trajectory_msgs.msg import JointTrajectory
 
 pytestmark = pytest.mark.integration
 
 BASE = load_description().base
-JOINT_STATE_TIMEOUT = 0.5
-
-
-class Wheels:
-    """joint_states at 100 Hz whose wheels follow the commanded trajectories exactly (each
-    from the wheels' state at its arrival, as a joint_trajectory_controller samples it), or,
-    while ``script`` is set, are at ``script(stamp)`` (pushed by something else). ``sent``
-    lists every reading published, as (stamp s, left rad, right rad)."""
-
-    def __init__(self, probe, start=(1.0, -2.0)):
-        self.node = probe.node
-        self.positions = list(start)
-        self.velocities = [0.0, 0.0]
-        self.reference = TrajectoryReference(self._now(), start, self.velocities)
-        self.feeding = True
-        self.script = None
-        self.sent = []
-        self._lock = threading.Lock()
-        self.pub = probe.publisher(JointState, 'joint_states')
-        self.commands = probe.recorder(JointTrajectory, 'wheel_controller/joint_trajectory')
-        self.node.create_subscription(JointTrajectory, 'wheel_controller/joint_trajectory',
-                                      self._on_command, 10)
-        self.node.create_timer(0.01, self._publish)
-
-    def _now(self):
-        return self.node.get_clock().now().nanoseconds * 1e-9
-
-    def _on_command(self, msg):
-        now = self._now()
-        with self._lock:
-            self._follow(now)
-            self.reference = TrajectoryReference(
-                now, self.positions, self.velocities,
-                [(stamp_to_sec(pt.time_from_start), pt.positions, pt.velocities)
-                 for pt in msg.points], stamp=stamp_to_sec(msg.header.stamp))
-
-    def _follow(self, now):
-        positions, velocities = self.reference.sample(now)
-        self.positions, self.velocities = list(positions), list(velocities)
-
-    def _publish(self):
-        if not self.feeding:
-            return
-        msg = JointState()
-        msg.header.stamp = self.node.get_clock().now().to_msg()
-        msg.name = list(ALL_JOINTS)
-        with self._lock:
-            if self.script is not None:
-                self.positions = list(self.script(stamp_to_sec(msg.header.stamp)))
-                self.velocities = [0.0, 0.0]
-                self.reference = TrajectoryReference(0.0, self.positions, self.velocities)
-            else:
-                self._follow(stamp_to_sec(msg.header.stamp))
-            msg.position = [0.0] * 6 + [float(v) for v in self.positions]
-            msg.velocity = [0.0] * 6 + [float(v) for v in self.velocities]
-        self.pub.publish(msg)
-        self.sent.append((stamp_to_sec(msg.header.stamp), *msg.position[6:]))
-
-    def setpoints(self):
-        return tuple(self.commands.last().points[0].positions)
+# s: long enough that a pause of this test process (a full garbage collection late in a long
+# pytest session) does not starve the driver of the readings it plays
+JOINT_STATE_TIMEOUT = 1.5
 
 
 @pytest.fixture(scope='module')
@@ -118,18 +58,6 @@ def send_goal(probe, pub, yaw, distance):
     pub.publish(msg)
 
 
-def wait_idle(wheels, quiet=0.3, timeout=20.0):
-    """Wait until the set-points have not changed for ``quiet`` s (wall); return them."""
-    def idle():
-        msgs = wheels.commands.snapshot()[-100:]
-        recent = [m for m, t in zip(msgs, wheels.commands.times[-100:])
-                  if t >= wheels.commands.times[-1] - quiet]
-        return len(recent) >= 5 and all(
-            m.points[0].positions == recent[-1].points[0].positions for m in recent)
-    wait_for(idle, timeout, 'the wheel set-points to settle')
-    return wheels.setpoints()
-
-
 def test_holds_the_wheels_where_they_are_at_start(rig):
     _, _, wheels, _ = rig
     assert wheels.setpoints() == pytest.approx((1.0, -2.0))
@@ -142,13 +70,14 @@ def test_commanded_wheel_angles_follow_the_papers_formulas(rig):
     send_goal(probe, goal, math.radians(90.0), 0.0)
     wait_for(lambda: wheels.setpoints() != start, 5.0, 'the wheels to start')
     turned = wait_idle(wheels)
-    assert turned[0] - start[0] == pytest.approx(-k * math.pi / 2, abs=1e-9)
+    assert 'stale' not in driver.output(), driver.output()
+    assert turned[0] - start[0] == pytest.approx(-k * math.pi / 2, abs=1e-9), driver.output()
     assert turned[1] - start[1] == pytest.approx(k * math.pi / 2, abs=1e-9)
     send_goal(probe, goal, 0.0, 0.5)
     wait_for(lambda: wheels.setpoints() != turned, 5.0, 'the wheels to start')
     driven = wait_idle(wheels)
     straight = 2.0 * 0.5 / BASE.wheel_diameter
-    assert driven[0] - turned[0] == pytest.approx(straight, abs=1e-9)
+    assert driven[0] - turned[0] == pytest.approx(straight, abs=1e-9), driver.output()
     assert driven[1] - turned[1] == pytest.approx(straight, abs=1e-9)
     # Wheels that follow the trajectories raise no following alarm.
     assert 'wheels not following' not in driver.output()

@@ -57,6 +57,19 @@ def speeds(t, xy):
     return t[1:][keep], v
 
 
+def recent_errors(js, poses, targets):
+    """|pixel errors| (u_l, v_l, u_r, v_r) of the target in both rendered images at each
+    joint_states message of ``js``, from the robot and target poses nearest in time."""
+    errors = []
+    for msg in js:
+        stamp = sec(msg.header.stamp)
+        rp = min(poses, key=lambda m: abs(sec(m.header.stamp) - stamp))
+        tp = min(targets, key=lambda m: abs(sec(m.header.stamp) - stamp))
+        left, right = true_pixels(tp, rp, msg)
+        err, _ = image_errors(np.array([left]), np.array([right]), 'symmetric', CENTRE)
+        errors.append(err[0])
+    return np.abs(np.array(errors))
+
 
 def test_base_stops_when_perception_dies_and_tracking_resumes_after_restart():
     domain = new_domain_id()
@@ -133,23 +146,29 @@ def test_base_stops_when_perception_dies_and_tracking_resumes_after_restart():
         wait_for(lambda: any(sec(c.header.stamp) > t_restart + 0.5
                              for c in commands.snapshot()[-5:]), 30.0,
                  'head commands after the restart')
-        # tracking: the target near its desired pixel (symmetric pose) in both images
-        t_check = sec(clock.last().clock) + 1.0
-        wait_for(lambda: sec(clock.last().clock) > t_check, 30.0, 'one more second')
-        js = [m for m in joints.snapshot() if len(m.name) == 8]
-        poses, targets = robot.snapshot(), target.snapshot()
-        errors = []
-        for msg in js[-60:]:
-            stamp = sec(msg.header.stamp)
-            rp = min(poses, key=lambda m: abs(sec(m.header.stamp) - stamp))
-            tp = min(targets, key=lambda m: abs(sec(m.header.stamp) - stamp))
-            left, right = true_pixels(tp, rp, msg)
-            err, _ = image_errors(np.array([left]), np.array([right]), 'symmetric', CENTRE)
-            errors.append(err[0])
-        errors = np.abs(np.array(errors))
+        # tracking: the target comes back near its desired pixel (symmetric pose) in both
+        # images and stays there. The eyes may have searched far off meanwhile, so how long the
+        # way back takes depends on where they were: wait for it (in sim time, bounded), then
+        # check a half-second window.
+        t_back = sec(clock.last().clock)
+        state = {}
+
+        def tracked():
+            js = [m for m in joints.snapshot() if len(m.name) == 8][-60:]
+            if len(js) < 60 or sec(js[0].header.stamp) <= t_back:
+                return False
+            state['errors'] = recent_errors(js, robot.snapshot()[-600:], target.snapshot())
+            errors = state['errors']
+            return (np.all(np.isfinite(errors)) and errors[:, [0, 2]].max() <= 25.0
+                    and errors[:, [1, 3]].max() <= 10.0)
+        wait_for(lambda: tracked() or sec(clock.last().clock) > t_back + 10.0, 120.0,
+                 'the target fixated again, or 10 s of sim time')
+        errors = state['errors']
         assert np.all(np.isfinite(errors)), 'target behind a camera after the restart'
-        assert errors[:, [0, 2]].max() <= 25.0, f'u error after the restart {errors.max(0)}'
-        assert errors[:, [1, 3]].max() <= 10.0, f'v error after the restart {errors.max(0)}'
+        assert errors[:, [0, 2]].max() <= 25.0, (
+            f'u error 10 s (sim) after the restart {errors.max(0)}')
+        assert errors[:, [1, 3]].max() <= 10.0, (
+            f'v error 10 s (sim) after the restart {errors.max(0)}')
         assert all(p.alive() for p in procs.values())
     finally:
         for p in procs.values():

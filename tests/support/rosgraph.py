@@ -14,6 +14,7 @@ namespace, so the tests' relative names (``joint_states``,
 namespace records it as ``'/clock'``, not ``'clock'``.
 """
 
+import ctypes
 import itertools
 import os
 from pathlib import Path
@@ -39,6 +40,10 @@ REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config'
 LOG_DIR = Path(os.environ.get('TEST_LOG_DIR', REPO / 'ros_ws' / 'log' / 'tests'))
 
+#: Highest ROS_DOMAIN_ID Fast DDS can map to UDP ports on Linux; above it the participant
+#: fails ("Calculated port number is too high") and the node dies at start-up.
+MAX_DOMAIN_ID = 232
+
 _domain_counter = itertools.count()
 
 
@@ -50,6 +55,9 @@ def new_domain_id():
     """
     base = int(os.environ.get('TEST_DOMAIN_BASE', '20'))
     span = int(os.environ.get('TEST_DOMAIN_SPAN', '100'))
+    if not (span >= 1 and 0 <= base and base + span - 1 <= MAX_DOMAIN_ID):
+        raise ValueError(f'TEST_DOMAIN_BASE={base}, TEST_DOMAIN_SPAN={span}: the domain IDs '
+                         f'must lie within 0-{MAX_DOMAIN_ID}')
     return base + next(_domain_counter) % span
 
 
@@ -83,9 +91,18 @@ def absolute_namespace(namespace):
     return ns
 
 
+_PR_SET_PDEATHSIG = 1
+
+
 def _default_sigint():
     # A test run started in the background inherits SIGINT ignored; the node must see it.
     signal.signal(signal.SIGINT, signal.SIG_DFL)
+    # A test process that is killed (a timeout, a Ctrl-C twice) takes its nodes with it:
+    # left running, they would publish into the next run's domain and load the machine.
+    try:
+        ctypes.CDLL(None, use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):    # not Linux
+        pass
 
 
 def _format_value(value):
@@ -100,7 +117,10 @@ class NodeProcess:
     """One node as a separate process; its output goes to a log file under ``LOG_DIR``."""
 
     def __init__(self, package, executable, domain_id, params=None, params_file='default',
-                 remaps=None, name=None, env=None, namespace=''):
+                 remaps=None, name=None, env=None, namespace='', prefix=None):
+        """``env`` adds to (and overrides) :func:`ros_env`; ``prefix`` is put before the
+        command, e.g. ``['ip', 'netns', 'exec', 'robot_b']`` to start the node in that network
+        namespace (it must exec the command, so that signals reach the node)."""
         self.package = package
         self.namespace = absolute_namespace(namespace)
         self.executable = executable
@@ -120,9 +140,9 @@ class NodeProcess:
             cmd += ['-r', f'{src}:={dst}']
         if self.namespace:
             cmd += ['-r', f'__ns:={self.namespace}']
-        self.cmd = cmd
+        self.cmd = list(prefix or []) + cmd
         self._log = open(self.log_path, 'w')
-        self.proc = subprocess.Popen(cmd, env=ros_env(domain_id, env), stdout=self._log,
+        self.proc = subprocess.Popen(self.cmd, env=ros_env(domain_id, env), stdout=self._log,
                                      stderr=subprocess.STDOUT, start_new_session=True,
                                      preexec_fn=_default_sigint)
 

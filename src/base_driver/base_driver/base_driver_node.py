@@ -18,10 +18,11 @@ import re
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from head_kinematics.description import load_description, WHEEL_JOINTS
 from head_kinematics.joint_states import JointTracker, PAIR_MAX_GAP
-from head_kinematics.ros_utils import (COMMAND_QOS, declare_joint_names, declare_parameter,
-                                       JOINT_STATES_SUB_QOS, ParameterValueError, run_node,
-                                       sec_to_stamp, SENSOR_PUB_QOS, stamp_problem,
-                                       stamp_to_sec, ThrottledWarnings)
+from head_kinematics.ros_utils import (ClockJumps, COMMAND_QOS, declare_joint_names,
+                                       declare_parameter, JOINT_STATES_SUB_QOS,
+                                       ParameterValueError, run_node, sec_to_stamp,
+                                       SENSOR_PUB_QOS, stamp_problem, stamp_to_sec,
+                                       ThrottledWarnings)
 from nav_msgs.msg import Odometry as OdometryMsg
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -168,6 +169,10 @@ class BaseDriverNode(Node):
         # One kind of problem is the text without its numbers.
         self._warnings = ThrottledWarnings(
             self.get_logger(), kind_of=lambda text: re.sub(r'[-+]?[0-9][0-9.e+-]*', '#', text))
+        self._clock_jumps = ClockJumps(
+            self, self._on_clock_jump,
+            'odometry and wheel set-points restart from the next joint_states (back), or '
+            'the joint_states watchdog holds the base until fresh readings come (forward)')
         self.get_logger().info(
             f'base_driver ready: {rate:g} Hz set-points, cmd_vel as '
             f'{"TwistStamped" if stamped else "Twist"}, frames {self.odom_frame} -> '
@@ -178,6 +183,14 @@ class BaseDriverNode(Node):
 
     def _warn(self, text, period=1.0):
         self._warnings.warn(text, period=period)
+
+    def _on_clock_jump(self, delta):
+        self.core.on_clock_jump(self._now(), delta)
+        if delta < 0.0:
+            # Readings of the old timeline would pair with, or shadow, the new ones.
+            self._wheels = JointTracker(WHEEL_JOINTS)
+            self._wheel_stamp = None
+            self._first_wheel_time = None
 
     # -- inputs ------------------------------------------------------------------------------
 

@@ -341,6 +341,20 @@ class BaseDriverCore:
         self._latest_now = now if self._latest_now is None else max(self._latest_now, now)
         return False
 
+    def on_clock_jump(self, now, delta):
+        """The node clock jumped by ``delta`` s (negative: back) to ``now`` (s).
+
+        Back: every time the core holds (the readings', the last cmd_vel's, the trajectories
+        sent) lies in the new timeline's future, where no watchdog would ever fire. Odometry
+        and the set-points start over from the next joint_states, with the base held, as at
+        start-up. Forward: the readings and the last cmd_vel are old on the new timeline, so
+        the joint_states watchdog stops the base at the next tick, and fresh readings re-arm
+        it: nothing to reset.
+        """
+        if delta < 0.0:
+            self._restart()
+        self._latest_now = now
+
     def on_joint_state(self, now, stamp, left, right, rate_left=math.nan, rate_right=math.nan):
         """Feed a wheel reading (angles rad, rates rad/s, measured at ``stamp`` s).
 

@@ -15,6 +15,8 @@ import time
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
+from rclpy.clock import ClockChange, JumpThreshold
+from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.qos import HistoryPolicy, qos_profile_sensor_data, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
@@ -45,6 +47,9 @@ __all__ = [
     'point_stamped',
     'ThrottledWarnings',
     'warning_kind',
+    'CLOCK_JUMP_FORWARD',
+    'CLOCK_JUMP_BACKWARD',
+    'ClockJumps',
     'EXECUTOR_ENV_VAR',
     'make_executor',
     'run_node',
@@ -378,6 +383,66 @@ class ThrottledWarnings:
         if now - self._last.get(kind, -math.inf) >= period:
             self._last[kind] = now
             self._logger.warning(text)
+
+
+#: s: the node's clock moving on by more than this at once counts as a jump forward (a bag
+#: played from a later point, a simulator fast-forwarded). Simulated time advances by a physics
+#: step (a few ms) per ``/clock``; a simulator that stalls publishes no ``/clock`` rather than
+#: one far ahead, so a 1 s step is not ordinary motion of the clock.
+CLOCK_JUMP_FORWARD = 1.0
+#: s: the clock stepping back by more than this counts as a jump back (a simulator reset, a
+#: bag replayed from its start). One ``/clock`` publisher never steps back; the margin only
+#: ignores rounding.
+CLOCK_JUMP_BACKWARD = 1e-3
+
+
+class ClockJumps:
+    """Calls ``on_jump(delta)`` (s, negative: back) when ``node``'s clock jumps, through rclpy's
+    time-jump callbacks, and logs each jump once with ``what`` (what the node did about it).
+
+    A jump is a step of more than :data:`CLOCK_JUMP_FORWARD` forward or
+    :data:`CLOCK_JUMP_BACKWARD` back, or the clock switching between system and simulated time.
+    The first ``/clock`` of a node on simulated time (its clock leaves zero) starts time rather
+    than jumping it, and calls nothing. ``on_jump`` runs in the thread that updated the clock:
+    the executor's, as every callback of the suite's single-threaded nodes.
+    """
+
+    def __init__(self, node, on_jump, what, forward=CLOCK_JUMP_FORWARD,
+                 backward=CLOCK_JUMP_BACKWARD):
+        self._node = node
+        self._on_jump = on_jump
+        self._what = what
+        self._before = None
+        #: Jumps handled so far.
+        self.count = 0
+        self._warnings = ThrottledWarnings(node.get_logger(), period=1.0)
+        # Kept: the callback is unregistered when the handle is destroyed.
+        self._handle = node.get_clock().create_jump_callback(
+            JumpThreshold(min_forward=Duration(nanoseconds=int(forward * 1e9)),
+                          min_backward=Duration(nanoseconds=-int(backward * 1e9)),
+                          on_clock_change=True),
+            pre_callback=self._pre, post_callback=self._post)
+
+    def _pre(self):
+        self._before = self._node.get_clock().now().nanoseconds
+
+    def _post(self, jump):
+        before, self._before = self._before, None
+        delta = jump.delta.nanoseconds * 1e-9
+        if jump.clock_change in (ClockChange.ROS_TIME_ACTIVATED,
+                                 ClockChange.ROS_TIME_DEACTIVATED):
+            source = ('simulated time (/clock)'
+                      if jump.clock_change == ClockChange.ROS_TIME_ACTIVATED else 'system time')
+            text = f'clock switched to {source}: {self._what}'
+        elif before == 0:
+            return          # the first /clock: time starts
+        else:
+            after = self._node.get_clock().now().nanoseconds * 1e-9
+            text = (f"clock jumped {'back' if delta < 0 else 'forward'} by {abs(delta):.3f} s "
+                    f'(to {after:.3f} s): {self._what}')
+        self.count += 1
+        self._warnings.warn(text, kind='clock jump')
+        self._on_jump(delta)
 
 
 #: Environment variable naming the executor of :func:`run_node`: ``events`` (the default) or
