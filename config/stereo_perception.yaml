@@ -29,6 +29,10 @@
     reliable_images: false          # true: reliable image subscriptions (reliable publishers only)
     max_stamp_age: 1.0              # [s]
     max_stamp_lead: 0.5             # [s]
+    # [px] largest image (width x height) decoded, 1..100000000; larger ones are dropped from
+    # their header (image_too_large). 4096 x 3072: above any stereo camera's sensor; the
+    # colour blob takes ~70 ms on it, the checkerboard (upscale 2) seconds: lower it for that.
+    max_image_pixels: 12582912
     warning_period: 2.0             # [s]
     # The robot's name of each joint in joint_states (as in its URDF), in this order: neck_pan,
     # neck_tilt, left_eye_pan, left_eye_tilt, right_eye_pan, right_eye_tilt, left_wheel,

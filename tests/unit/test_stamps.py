@@ -14,3 +14,10 @@ def test_each_kind_of_implausible_stamp_is_named():
 def test_a_stamp_inside_the_window_passes():
     assert stamp_problem(9.5, 10.0, 1.0, 0.1) is None
     assert stamp_problem(10.05, 10.0, 1.0, 0.1) is None
+
+
+def test_a_clock_that_has_not_started_judges_nothing():
+    from head_kinematics.stamps import clock_problem, NO_CLOCK
+    assert clock_problem(0.0) == NO_CLOCK and 'no /clock yet' in NO_CLOCK
+    assert clock_problem(-1.0) == NO_CLOCK
+    assert clock_problem(1e-9) is None and clock_problem(1.7e9) is None

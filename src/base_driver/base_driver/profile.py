@@ -24,6 +24,7 @@ __all__ = [
     'ramp',
     'rotate_then_drive_step',
     'RateEstimator',
+    'MAX_RATE_SAMPLES',
     'velocity_step',
     'stop_step',
     'stop_time',
@@ -219,6 +220,12 @@ def rotate_then_drive_step(yaw_error, distance_error, linear, angular, limits, d
     return Step(ds, 0.0, lin, 0.0, done=plan.duration <= dt)
 
 
+#: Most samples a :class:`RateEstimator` keeps. Far above any real goal stream's share of a
+#: window (a 100 Hz sender fills 500 in the longest 5 s window), it bounds what a flood of
+#: goals with close stamps (a burst, a sim clock standing still) can cost per goal.
+MAX_RATE_SAMPLES = 1024
+
+
 class RateEstimator:
     """How fast a resent goal value moves: a least-squares line through its recent samples.
 
@@ -230,6 +237,13 @@ class RateEstimator:
     time, not stamp: the stamps lag by the sender's latency). A single goal, a jump, or a target
     at rest thus never looks like motion.
 
+    The samples are kept in stamp order, at most ``max_samples`` of them (the oldest go first
+    when more arrive within the window). Adding one in stamp order costs amortized O(1) plus a
+    binary search for the window's start; a late one finds its place by binary search and
+    moves the newer ones up (a copy of at most ``max_samples`` floats). The line is fitted once
+    per change of the samples, so :meth:`line` costs O(1) between goals and at most
+    O(``max_samples``) after one: nothing grows with the number of goals received.
+
     Parameters
     ----------
     window, timeout : float
@@ -239,44 +253,84 @@ class RateEstimator:
     min_rate, max_rate : float
         Unit per second.
     min_samples : int
+    max_samples : int
+        Cap on the samples kept, ``min_samples`` to 1,000,000.
     """
 
-    def __init__(self, window, timeout, tolerance, min_rate, max_rate, min_samples=5):
+    def __init__(self, window, timeout, tolerance, min_rate, max_rate, min_samples=5,
+                 max_samples=MAX_RATE_SAMPLES):
         for name, value in (('window', window), ('timeout', timeout),
                             ('tolerance', tolerance), ('max_rate', max_rate)):
             _check_limit(name, value)
         if not (min_rate >= 0.0 and min_samples >= 3):
             raise ValueError('min_rate must be >= 0 and min_samples >= 3')
+        if not min_samples <= max_samples <= 1_000_000:
+            raise ValueError(f'max_samples must be from min_samples ({min_samples}) to '
+                             f'1000000, got {max_samples!r}')
         self.window = float(window)
         self.timeout = float(timeout)
         self.tolerance = float(tolerance)
         self.min_rate = float(min_rate)
         self.max_rate = float(max_rate)
         self.min_samples = int(min_samples)
+        self.max_samples = int(max_samples)
+        # The samples are ``_stamps[_first:_end]`` (s) and ``_values[_first:_end]``, in
+        # ascending order (stamp first, value on equal stamps), in buffers twice the cap: new
+        # ones are written after the last, and the live part moves back to the front only
+        # when the end is reached, at most once per ``max_samples`` goals.
+        self._stamps = np.empty(2 * self.max_samples)
+        self._values = np.empty(2 * self.max_samples)
         self.clear()
 
     def clear(self):
         """Forget all samples."""
-        self._samples = []
+        self._first = self._end = 0
         self._received = None
+        self._fit = None
+
+    def __len__(self):
+        """Number of samples kept (at most ``max_samples``)."""
+        return self._end - self._first
 
     def add(self, stamp, value, received):
         """A sample ``value`` valid at ``stamp`` (s) that arrived at ``received`` (s)."""
-        self._samples.append((float(stamp), float(value)))
-        self._samples.sort()
-        newest = self._samples[-1][0]
-        self._samples = [(t, v) for t, v in self._samples if t >= newest - self.window]
+        stamp, value = float(stamp), float(value)
         self._received = float(received)
+        self._fit = None
+        if self._end == len(self._stamps):
+            n = len(self)
+            self._stamps[:n] = self._stamps[self._first:self._end]
+            self._values[:n] = self._values[self._first:self._end]
+            self._first, self._end = 0, n
+        first, end = self._first, self._end
+        stamps, values = self._stamps, self._values
+        if first == end or (stamp, value) >= (stamps[end - 1], values[end - 1]):
+            index = end
+        else:
+            # A late stamp: its place by binary search, the newer samples move up by one.
+            low = first + int(np.searchsorted(stamps[first:end], stamp, 'left'))
+            high = first + int(np.searchsorted(stamps[first:end], stamp, 'right'))
+            index = low + int(np.searchsorted(values[low:high], value, 'right'))
+            stamps[index + 1:end + 1] = stamps[index:end].copy()
+            values[index + 1:end + 1] = values[index:end].copy()
+        stamps[index], values[index] = stamp, value
+        end += 1
+        oldest = stamps[end - 1] - self.window
+        if stamps[first] < oldest:
+            first += int(np.searchsorted(stamps[first:end], oldest, 'left'))
+        self._first, self._end = max(first, end - self.max_samples), end
 
     def ended(self, now):
         """True when no sample arrived in the last ``timeout`` s."""
         return self._received is None or now - self._received > self.timeout
 
+    def _stamps_and_values(self):
+        return (self._stamps[self._first:self._end], self._values[self._first:self._end])
+
     def _residual(self, rate, value, at):
         """RMS distance of the samples from the line through ``value`` at ``at`` (s) with
         slope ``rate``."""
-        t = np.array([ti for ti, _ in self._samples])
-        v = np.array([vi for _, vi in self._samples])
+        t, v = self._stamps_and_values()
         return math.sqrt(float(np.mean((v - (value + rate * (t - at))) ** 2)))
 
     def agrees(self, rate, value, at):
@@ -284,14 +338,17 @@ class RateEstimator:
         ``rate`` (RMS within ``tolerance``). After a gap in the stream the samples of the
         window may be too few for a line of their own but still confirm the one found before
         it."""
-        return bool(self._samples) and self._residual(rate, value, at) <= self.tolerance
+        return len(self) > 0 and self._residual(rate, value, at) <= self.tolerance
 
-    def line(self, now):
-        """``(rate, value at now)`` of the samples' line, or None when they make none."""
-        if len(self._samples) < self.min_samples or self.ended(now):
-            return None
-        t = np.array([ti for ti, _ in self._samples])
-        v = np.array([vi for _, vi in self._samples])
+    def _fitted(self):
+        # ``(rate, value at the newest stamp, newest stamp)`` of a clean line, else None; once
+        # per change of the samples.
+        if self._fit is None:
+            self._fit = (self._fit_line(),)
+        return self._fit[0]
+
+    def _fit_line(self):
+        t, v = self._stamps_and_values()
         newest = t[-1]
         if newest - t[0] < 0.5 * self.window:
             return None
@@ -301,6 +358,16 @@ class RateEstimator:
         if (self._residual(rate, offset, newest) > self.tolerance
                 or not self.min_rate <= abs(rate) <= self.max_rate):
             return None
+        return rate, offset, float(newest)
+
+    def line(self, now):
+        """``(rate, value at now)`` of the samples' line, or None when they make none."""
+        if len(self) < self.min_samples or self.ended(now):
+            return None
+        fit = self._fitted()
+        if fit is None:
+            return None
+        rate, offset, newest = fit
         return rate, offset + rate * (now - newest)
 
 

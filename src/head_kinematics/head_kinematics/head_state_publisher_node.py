@@ -12,6 +12,10 @@ stamped like it, with that message's joints and every other head joint's newest 
 not extrapolated). A head joint never heard, or whose newest reading is older than
 ``max_stamp_age``, is missing: nothing is published until it comes (warned). Joints other than
 the eight of ``joint_names`` are ignored (logged once per name); NaN velocities are ignored.
+
+On simulated time (``use_sim_time``) the node's clock reads zero until the first ``/clock``:
+joint states are dropped until then (warned, "no /clock yet"), since no stamp can be judged
+without a time to hold it against; nothing is published and nothing is kept.
 """
 
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -23,7 +27,8 @@ from .joint_states import JointTracker
 from .robot_model import HeadModel
 from .ros_utils import (declare_joint_names, declare_parameter, JOINT_STATES_SUB_QOS,
                         point_stamped, pose_stamped_from_transform, run_node, SENSOR_PUB_QOS,
-                        stamp_problem, stamp_to_sec)
+                        stamp_problem, stamp_to_sec, ThrottledWarnings, warning_kind)
+from .stamps import clock_problem
 
 THROTTLE_S = 2.0
 
@@ -58,6 +63,7 @@ class HeadStatePublisher(Node):
         self.joint_reader = declare_joint_names(self)
         self.joints = JointTracker(HEAD_JOINTS, timeout=self.max_past)
         self.model = HeadModel()
+        self._warnings = ThrottledWarnings(self.get_logger(), period=THROTTLE_S)
         self.pub_left = self.create_publisher(PoseStamped, 'stereo/left/pose', SENSOR_PUB_QOS)
         self.pub_right = self.create_publisher(PoseStamped, 'stereo/right/pose',
                                                SENSOR_PUB_QOS)
@@ -68,8 +74,9 @@ class HeadStatePublisher(Node):
         self.get_logger().info(f'publishing camera poses and fixation point in {self.frame_id}')
 
     def _drop(self, why):
-        self.get_logger().warning(f'joint state dropped: {why}',
-                                  throttle_duration_sec=THROTTLE_S)
+        # Throttled per kind of problem: the "no /clock yet" flood before the clock starts
+        # must not hide the first other problem after it.
+        self._warnings.warn(f'joint state dropped: {why}', kind=warning_kind(why))
 
     def on_joint_state(self, msg):
         """Publish both camera poses and, when the axes meet, the fixation point."""
@@ -82,15 +89,14 @@ class HeadStatePublisher(Node):
             return  # the wheels' or another robot part's message: nothing for the head
         stamp = stamp_to_sec(msg.header.stamp)
         now = self.get_clock().now().nanoseconds * 1e-9
-        if now > 0.0:
-            problem = stamp_problem(stamp, now, self.max_past, self.max_future)
-        else:  # before the first sim-time clock message no age can be judged
-            problem = 'zero stamp' if stamp <= 0.0 else None
+        # Before the first /clock (simulated time) nothing can be judged: dropped, not held.
+        problem = (clock_problem(now) or
+                   stamp_problem(stamp, now, self.max_past, self.max_future))
         if problem:
             self._drop(problem)
             return
         self.joints.update(stamp, readings)
-        missing = self.joints.missing(stamp if now <= 0.0 else max(now, stamp))
+        missing = self.joints.missing(max(now, stamp))
         if missing:
             self._drop('head joints missing: ' + ', '.join(
                 f'{name} ({why})' for name, why in missing.items()))

@@ -7,7 +7,9 @@ comes out. The flow:
    :class:`~head_kinematics.joint_buffer.JointBuffer`; a joint state may carry some of the
    head joints only (the neck and the eyes from different broadcasters): each joint is
    interpolated between its own samples.
-2. :meth:`StereoPerception.add_image` checks one image against its camera's intrinsics
+2. :func:`image_header_problem` rules out, from an Image message's header alone, an image too
+   large to decode (``max_image_pixels``) or one whose data does not match its header;
+   :meth:`StereoPerception.add_image` checks one image against its camera's intrinsics
    (:meth:`StereoPerception.image_problem` first, on the message's size and encoding), runs the
    detector at once (so a camera's pixel is known even when the other camera's image never
    comes or does not show the target) and pairs it with the other camera's image of the same
@@ -57,6 +59,11 @@ __all__ = [
     'UNPAIRED',
     'WAITING_FULL',
     'MAX_WAITING',
+    'IMAGE_TOO_LARGE',
+    'BAD_IMAGE',
+    'DEFAULT_MAX_IMAGE_PIXELS',
+    'BYTES_PER_PIXEL',
+    'image_header_problem',
 ]
 
 SIDES = ('left', 'right')
@@ -81,6 +88,48 @@ WAITING_FULL = 'too_many_pairs_waiting'
 #: oldest.
 MAX_WAITING = 8
 UNPAIRED = 'unpaired'
+IMAGE_TOO_LARGE = 'image_too_large'
+BAD_IMAGE = 'bad_image'
+#: Default of the node's ``max_image_pixels``: 4096 x 3072 px (12.6 MP), above the sensors of
+#: stereo cameras (1280 x 800 to 2208 x 1242 per eye; 12 MP machine-vision ones are 4096 x
+#: 3000) and 105 times the simulator's 400 x 300. The colour-blob detector takes about 70 ms
+#: of CPU on an image that large on the project's machine (5 ms per MP): a pair still fits in
+#: a fraction of a second, where an unchecked 10000 x 10000 one takes seconds.
+DEFAULT_MAX_IMAGE_PIXELS = 4096 * 3072
+#: Bytes per pixel of the encodings the detectors read (sensor_msgs/image_encodings).
+BYTES_PER_PIXEL = {'rgb8': 3, 'bgr8': 3, 'rgba8': 4, 'bgra8': 4, 'mono8': 1}
+_MAX_BYTES_PER_PIXEL = max(BYTES_PER_PIXEL.values())
+
+
+def image_header_problem(side, width, height, step, encoding, data_length, max_pixels):
+    """``(reason, message)`` when an Image message's header rules it out before it is decoded,
+    else ``(None, '')``.
+
+    From the header fields alone (``width``, ``height`` px, ``step`` bytes per row, the data's
+    length in bytes): an empty image, more than ``max_pixels`` pixels or more bytes than
+    ``max_pixels`` pixels of the widest encoding take (:data:`IMAGE_TOO_LARGE`), rows
+    narrower than the encoding needs or data whose length is not ``step * height``
+    (:data:`BAD_IMAGE`). An encoding the detectors do not read is left to
+    :meth:`StereoPerception.image_problem`.
+    """
+    if width <= 0 or height <= 0:
+        return BAD_IMAGE, f'{side} image is empty ({width} x {height} px)'
+    if width * height > max_pixels:
+        return IMAGE_TOO_LARGE, (f'{side} image is {width} x {height} px '
+                                 f'({width * height / 1e6:.1f} MP), more than max_image_pixels '
+                                 f'{max_pixels} px ({max_pixels / 1e6:.1f} MP)')
+    if data_length > _MAX_BYTES_PER_PIXEL * max_pixels:
+        return IMAGE_TOO_LARGE, (f'{side} image has {data_length} bytes of data, more than '
+                                 f'{_MAX_BYTES_PER_PIXEL} bytes for each of max_image_pixels '
+                                 f'{max_pixels} px')
+    channels = BYTES_PER_PIXEL.get(encoding)
+    if channels is not None and step < width * channels:
+        return BAD_IMAGE, (f'{side} image step {step} bytes too small for {width} px of '
+                           f'{encoding} ({channels} bytes each)')
+    if data_length != step * height:
+        return BAD_IMAGE, (f'{side} image data length {data_length} bytes != step {step} x '
+                           f'height {height}')
+    return None, ''
 
 
 @dataclass(frozen=True)

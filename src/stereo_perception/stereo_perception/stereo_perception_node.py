@@ -16,10 +16,10 @@ stereo pair and one per dropped image. Its values: ``outcome`` (``ok`` or the dr
 ``left_only``, ``right_only``, ``not_seen``, ``at_image_border``, ``no_joint_state``,
 ``joint_state_stale``, ``joint_state_gap``, ``image_older_than_joint_buffer``,
 ``too_many_pairs_waiting``, ``behind_camera``, ``reprojection_error``, ``degenerate``,
-``no_camera_info``, ``size_mismatch``, ``encoding``, ``bad_image``, ``bad_stamp``) and, when a
-triangulation was
-tried, ``reprojection_error_left`` / ``_right`` (px), ``depth_left`` / ``_right`` (m) and
-``joint_sample_gap`` (s between the joint states interpolated). Once ``joint_states`` carried
+``no_camera_info``, ``size_mismatch``, ``encoding``, ``bad_image``, ``image_too_large``,
+``bad_stamp``, ``no_clock``) and, when a triangulation was tried, ``reprojection_error_left``
+/ ``_right`` (px), ``depth_left`` / ``_right`` (m) and ``joint_sample_gap`` (s between the
+joint states interpolated). Once ``joint_states`` carried
 joints other than the eight of ``joint_names``, ``unknown_joints`` lists them with the number
 of messages each came in.
 
@@ -27,6 +27,16 @@ of messages each came in.
 joint is interpolated between its own readings (``max_joint_lag``, ``max_joint_gap`` apply per
 joint, and a drop names the joints concerned). Velocities are not used (NaN is fine); joints not
 in ``joint_names`` are ignored (logged once per name).
+
+An image is judged on its header before anything is decoded: more than ``max_image_pixels``
+pixels (or more data than that many pixels take) is ``image_too_large``, data whose length is
+not ``step * height`` or rows too short for the encoding ``bad_image``; then its size and
+encoding against its camera_info, then its stamp.
+
+On simulated time (``use_sim_time``) the node's clock reads zero until the first ``/clock``:
+until then images and joint states are dropped as ``no_clock`` (a throttled warning "no /clock
+yet"), since there is no time to judge their stamps against; nothing is published for them but
+the images' status, and nothing is kept.
 """
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -41,10 +51,14 @@ from head_kinematics.ros_utils import (array_from_image, COMMAND_QOS, declare_jo
                                        JOINT_STATES_SUB_QOS, ParameterValueError, run_node,
                                        SENSOR_PUB_QOS, SENSOR_SUB_QOS, sec_to_stamp,
                                        stamp_problem, stamp_to_sec)
+from head_kinematics.stamps import clock_problem
 
 from .detectors import DETECTORS, make_detector
-from .pipeline import (annotate, LEFT_ONLY, NOT_SEEN, OUTPUT_FRAMES, RIGHT_ONLY, SIDES,
-                       StereoPerception)
+from .pipeline import (annotate, BAD_IMAGE, DEFAULT_MAX_IMAGE_PIXELS, image_header_problem,
+                       LEFT_ONLY, NOT_SEEN, OUTPUT_FRAMES, RIGHT_ONLY, SIDES, StereoPerception)
+
+#: Drop reason (status outcome, warning logger) of an input that came before the first /clock.
+NO_CLOCK = 'no_clock'
 
 __all__ = ['StereoPerceptionNode', 'main']
 
@@ -170,6 +184,11 @@ class StereoPerceptionNode(Node):
         p['max_stamp_lead'] = d('max_stamp_lead', 0.5, 'Drop inputs stamped further in the '
                                 'future than this (node clock)', unit='s', min_value=0.0,
                                 max_value=60.0)
+        p['max_image_pixels'] = d(
+            'max_image_pixels', DEFAULT_MAX_IMAGE_PIXELS, 'Largest image (width x height) '
+            'decoded; a larger one, or one with more data than that many pixels take, is '
+            'dropped from its header before decoding (the default is 4096 x 3072)', unit='px',
+            min_value=1, max_value=100_000_000)
         p['warning_period'] = d('warning_period', 2.0, 'Throttle period of the warning of each '
                                 'drop reason', unit='s', min_value=0.0, max_value=600.0)
         self._joint_reader = declare_joint_names(self)
@@ -186,13 +205,18 @@ class StereoPerceptionNode(Node):
         logger.warning(f'dropped: {message}',
                        throttle_duration_sec=self._params['warning_period'])
 
-    def _stamp_problem(self, stamp):
+    def _stamp_problem(self, stamp, bad_reason):
+        """``(reason, text)`` when an input stamped ``stamp`` (s) is dropped, else ``(None,
+        None)``: :data:`NO_CLOCK` before the first /clock (simulated time: nothing to judge
+        the stamp against, and nothing is kept meanwhile), ``bad_reason`` for a stamp too old
+        or too far ahead of the node clock."""
         now = self.get_clock().now().nanoseconds * 1e-9
-        if now <= 0.0:
-            # Simulated time not received yet: no reference to judge a stamp against.
-            return None if stamp > 0.0 else 'zero stamp'
-        return stamp_problem(stamp, now, self._params['max_stamp_age'],
-                             self._params['max_stamp_lead'])
+        problem = clock_problem(now)
+        if problem:
+            return NO_CLOCK, problem
+        problem = stamp_problem(stamp, now, self._params['max_stamp_age'],
+                                self._params['max_stamp_lead'])
+        return (bad_reason, problem) if problem else (None, None)
 
     # -- callbacks ---------------------------------------------------------------------------
 
@@ -213,9 +237,9 @@ class StereoPerceptionNode(Node):
         if not joints:
             return  # a wheels-only message: nothing for the cameras
         stamp = stamp_to_sec(msg.header.stamp)
-        problem = self._stamp_problem(stamp)
+        reason, problem = self._stamp_problem(stamp, 'bad_joint_state')
         if problem:
-            self._warn('bad_joint_state', f'joint_states: {problem}')
+            self._warn(reason, f'joint_states: {problem}')
             return
         try:
             outcomes = self._perception.add_joint_state(stamp, joints)
@@ -227,17 +251,23 @@ class StereoPerceptionNode(Node):
 
     def _on_image(self, side, msg):
         stamp = stamp_to_sec(msg.header.stamp)
-        reason, message = self._perception.image_problem(side, msg.width, msg.height,
-                                                         msg.encoding)
+        # The header first: nothing is decoded (or compared) of an image too large to decode
+        # quickly or whose data does not match its header.
+        reason, message = image_header_problem(side, msg.width, msg.height, msg.step,
+                                               msg.encoding, len(msg.data),
+                                               self._params['max_image_pixels'])
         if reason is None:
-            problem = self._stamp_problem(stamp)
+            reason, message = self._perception.image_problem(side, msg.width, msg.height,
+                                                             msg.encoding)
+        if reason is None:
+            reason, problem = self._stamp_problem(stamp, 'bad_stamp')
             if problem:
-                reason, message = 'bad_stamp', f'{side} image: {problem}'
+                message = f'{side} image: {problem}'
         if reason is None:
             try:
                 rgb = array_from_image(msg)
             except ValueError as exc:
-                reason, message = 'bad_image', f'{side} image: {exc}'
+                reason, message = BAD_IMAGE, f'{side} image: {exc}'
         if reason is not None:
             self._warn(reason, message)
             self._publish_status(msg.header.stamp, DiagnosticStatus.WARN, reason, message, [])
