@@ -6,14 +6,21 @@ The ``/clock`` comes from the test (``support.fake_clock``), so the jumps are th
 make; times below are simulated seconds unless they say otherwise.
 """
 
-from geometry_msgs.msg import TwistStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from head_kinematics.description import HEAD_JOINTS
 from head_kinematics.ros_utils import sec_to_stamp, stamp_to_sec
+import numpy as np
 import pytest
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
 from support.fake_clock import FakeClock
 from support.fake_wheels import Wheels
 from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from support.stereo_inputs import joint_state, Q, stamped, stereo_images, StereoProbe, TARGET
 
 pytestmark = pytest.mark.integration
+
+TIMEOUT = 10.0
 
 
 def setpoint_changes(wheels, since):
@@ -105,3 +112,116 @@ def test_base_driver_on_a_clock_that_jumps_back_and_forward():
     finally:
         probe.close()
         driver.stop()
+
+
+def _point_at(io, t, q, clock, deadline_s=2.0):
+    """Publish /clock ``t``, joint states at ``q`` 10 ms either side of ``t`` (none at ``t``
+    itself) and the images of ``t``; the target/point stamped ``t`` (m), or None."""
+    clock.publish(Clock(clock=sec_to_stamp(t)))
+    for dt in (-0.02, -0.01, 0.01, 0.02):
+        io.joints.publish(joint_state(round(t + dt, 6), q))
+    io.publish_images(stereo_images(t, q))
+    try:
+        wait_for(lambda: stamped(io.point, t), deadline_s, f'target/point at {t}')
+    except TimeoutError:
+        return None
+    (msg,) = stamped(io.point, t)
+    return np.array([msg.point.x, msg.point.y, msg.point.z])
+
+
+def test_stereo_perception_never_mixes_the_joint_states_of_two_timelines():
+    """A jump back by 0.3 s, well within the joint buffer's 2 s: the head's readings of the old
+    timeline still cover the new one's first instants. Images of the new timeline must be
+    triangulated with the new readings only, not interpolated between old ones."""
+    domain = new_domain_id()
+    node = NodeProcess('stereo_perception', 'stereo_perception', domain,
+                       params={'use_sim_time': True, 'reliable_images': True})
+    probe = Probe(domain, name='clock_jump_stereo_probe')
+    try:
+        io = StereoProbe(probe)
+        io.camera_infos()
+        # The old timeline: points come.
+        t = 1000.0
+        for _ in range(30):
+            t = round(t + 0.1, 6)
+            io.camera_infos()
+            if _point_at(io, t, Q, io.clock) is not None:
+                break
+        else:
+            raise AssertionError(f'no target/point on the first timeline: {node.output()}')
+        t1 = t
+        # Readings of the old timeline 5 ms off every 10 ms for the next 0.4 s, the head at Q.
+        io.clock.publish(Clock(clock=sec_to_stamp(t1 + 0.4)))
+        for k in range(41):
+            io.joints.publish(joint_state(round(t1 + 0.005 + 0.01 * k, 6), Q))
+        # Back by 0.3 s; on the new timeline the neck has panned 0.05 rad.
+        io.clock.publish(Clock(clock=sec_to_stamp(t1 + 0.1)))
+        wait_for(lambda: 'clock jumped back' in node.output(), TIMEOUT, 'the jump logged')
+        q2 = Q.copy()
+        q2[0] += 0.05
+        got = None
+        t2 = t1 + 0.15
+        while got is None and t2 < t1 + 0.35:
+            got = _point_at(io, round(t2, 6), q2, io.clock)
+            t2 += 0.03
+        assert got is not None, f'no target/point on the new timeline: {node.output()}'
+        assert np.linalg.norm(got - TARGET) < 0.01, (
+            f'triangulated at {got}, {np.linalg.norm(got - TARGET):.3f} m from the target: '
+            "the old timeline's joint states were used")
+        assert node.output().count('clock jumped') == 1, node.output()
+        assert node.alive()
+    finally:
+        probe.close()
+        node.stop()
+
+
+def test_head_state_publisher_forgets_the_readings_of_the_old_timeline():
+    """After a jump back, a message with some of the joints must not be completed with the
+    other joints' readings of the old timeline (which lie in the new timeline's future)."""
+    domain = new_domain_id()
+    node = NodeProcess('head_kinematics', 'head_state_publisher', domain,
+                       params={'use_sim_time': True})
+    probe = Probe(domain, name='clock_jump_head_probe')
+    try:
+        clock = probe.publisher(Clock, '/clock')
+        joints = probe.publisher(JointState, 'joint_states')
+        poses = probe.recorder(PoseStamped, 'stereo/left/pose')
+        probe.wait_for_subscribers(clock)
+        probe.wait_for_subscribers(joints)
+        probe.wait_for_publishers(poses)
+        t = 1000.0
+        while not poses.snapshot():
+            assert t < 1003.0, node.output()
+            t = round(t + 0.1, 6)
+            clock.publish(Clock(clock=sec_to_stamp(t)))
+            joints.publish(joint_state(t))
+            try:
+                wait_for(lambda: poses.snapshot(), 1.0, 'a pose')
+            except TimeoutError:
+                pass
+        t_back = round(t - 5.0, 6)
+        clock.publish(Clock(clock=sec_to_stamp(t_back)))
+        wait_for(lambda: 'clock jumped back' in node.output(), TIMEOUT, 'the jump logged')
+        # The eyes only: the neck's readings are of the old timeline.
+        eyes = JointState(name=list(HEAD_JOINTS[2:]))
+        eyes.position = [float(v) for v in Q[2:]]
+        for k in range(5):
+            eyes.header.stamp = sec_to_stamp(round(t_back + 0.01 * k, 6))
+            joints.publish(eyes)
+        wait_for(lambda: 'neck' in node.output().split('clock jumped back')[-1], TIMEOUT,
+                 'the missing neck joints warned')
+        assert [m for m in poses.snapshot()
+                if stamp_to_sec(m.header.stamp) < t_back + 1.0] == [], (
+            'a pose was completed with readings of the old timeline')
+        # The whole head on the new timeline: poses again.
+        t_new = round(t_back + 0.1, 6)
+        clock.publish(Clock(clock=sec_to_stamp(t_new)))
+        joints.publish(joint_state(t_new))
+        wait_for(lambda: stamped(poses, t_new), TIMEOUT, 'a pose on the new timeline')
+        clock.publish(Clock(clock=sec_to_stamp(t_new + 10.0)))
+        wait_for(lambda: 'clock jumped forward' in node.output(), TIMEOUT,
+                 'the forward jump logged')
+        assert node.alive()
+    finally:
+        probe.close()
+        node.stop()

@@ -25,7 +25,7 @@ from sensor_msgs.msg import JointState
 from .description import HEAD_JOINTS
 from .joint_states import JointTracker
 from .robot_model import HeadModel
-from .ros_utils import (declare_joint_names, declare_parameter, JOINT_STATES_SUB_QOS,
+from .ros_utils import (ClockJumps, declare_joint_names, declare_parameter, JOINT_STATES_SUB_QOS,
                         point_stamped, pose_stamped_from_transform, run_node, SENSOR_PUB_QOS,
                         stamp_problem, stamp_to_sec, ThrottledWarnings, warning_kind)
 from .stamps import clock_problem
@@ -71,7 +71,14 @@ class HeadStatePublisher(Node):
                                                   SENSOR_PUB_QOS)
         self.create_subscription(JointState, 'joint_states', self.on_joint_state,
                                  JOINT_STATES_SUB_QOS)
+        self._clock_jumps = ClockJumps(self, self._on_clock_jump,
+                                       "every joint's readings forgotten")
         self.get_logger().info(f'publishing camera poses and fixation point in {self.frame_id}')
+
+    def _on_clock_jump(self, delta):
+        # Readings of the old timeline would be held as the newest ones (a jump back) or
+        # complete a pose with joints read long ago (forward).
+        self.joints = JointTracker(HEAD_JOINTS, timeout=self.max_past)
 
     def _drop(self, why):
         # Throttled per kind of problem: the "no /clock yet" flood before the clock starts

@@ -441,7 +441,9 @@ class ClockJumps:
             text = (f"clock jumped {'back' if delta < 0 else 'forward'} by {abs(delta):.3f} s "
                     f'(to {after:.3f} s): {self._what}')
         self.count += 1
-        self._warnings.warn(text, kind='clock jump')
+        # Throttled per direction (a clock publisher that flips between two timelines would
+        # otherwise log every flip): one back and one forward a second at most.
+        self._warnings.warn(text, kind=('clock jump', delta < 0.0, jump.clock_change))
         self._on_jump(delta)
 
 

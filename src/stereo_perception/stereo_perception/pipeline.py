@@ -88,6 +88,7 @@ WAITING_FULL = 'too_many_pairs_waiting'
 #: oldest.
 MAX_WAITING = 8
 UNPAIRED = 'unpaired'
+CLOCK_JUMP = 'clock_jump'
 IMAGE_TOO_LARGE = 'image_too_large'
 BAD_IMAGE = 'bad_image'
 #: Default of the node's ``max_image_pixels``: 4096 x 3072 px (12.6 MP), above the sensors of
@@ -359,6 +360,23 @@ class StereoPerception:
         outcomes += self._dropped
         self._dropped = []
         return ImageOutcome(side, stamp, detection), outcomes
+
+    def on_clock_jump(self, delta):
+        """The node clock jumped by ``delta`` s: everything kept by time belongs to the old
+        timeline. The joint buffer, the unpaired images and the waiting pairs are emptied, so
+        that no image pairs with, or is looked up in, readings of the other timeline. Returns
+        the waiting pairs as dropped outcomes (``clock_jump``), with the pairs already dropped
+        and not yet reported, so that every pair is still accounted for."""
+        out = self._dropped + [
+            self._outcome(stamp, left, right, reason=CLOCK_JUMP,
+                          message=f'the clock jumped by {delta:+.3f} s while the pair of '
+                                  f'{stamp:.3f} s waited for its joint state')
+            for stamp, left, right in self._waiting]
+        self._dropped = []
+        self._waiting = deque()
+        self.pairer.clear()
+        self.buffer.clear()
+        return out
 
     # -- processing --------------------------------------------------------------------------
 

@@ -46,11 +46,12 @@ from sensor_msgs.msg import CameraInfo, Image, JointState
 
 from head_kinematics.description import HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
-from head_kinematics.ros_utils import (array_from_image, COMMAND_QOS, declare_joint_names,
-                                       declare_parameter, image_from_array,
-                                       JOINT_STATES_SUB_QOS, ParameterValueError, run_node,
-                                       SENSOR_PUB_QOS, SENSOR_SUB_QOS, sec_to_stamp,
-                                       stamp_problem, stamp_to_sec)
+from head_kinematics.ros_utils import (array_from_image, ClockJumps, COMMAND_QOS,
+                                       declare_joint_names, declare_parameter,
+                                       image_from_array, JOINT_STATES_SUB_QOS,
+                                       ParameterValueError, run_node, SENSOR_PUB_QOS,
+                                       SENSOR_SUB_QOS, sec_to_stamp, stamp_problem,
+                                       stamp_to_sec)
 from head_kinematics.stamps import clock_problem
 
 from .detectors import DETECTORS, make_detector
@@ -109,6 +110,9 @@ class StereoPerceptionNode(Node):
             self._subs.append(self.create_subscription(
                 CameraInfo, f'stereo/{side}/camera_info',
                 lambda msg, s=side: self._on_camera_info(s, msg), camera_qos))
+        self._clock_jumps = ClockJumps(
+            self, self._on_clock_jump, 'joint history, unpaired images and waiting pairs '
+            'cleared (the waiting pairs reported as clock_jump)')
         self.get_logger().info(
             f'detector {p["detector"]}, output frame {p["output_frame"]}, joint offsets '
             f'{list(p["joint_offsets"])} rad')
@@ -247,6 +251,10 @@ class StereoPerceptionNode(Node):
             self._warn('bad_joint_state', f'joint_states: {exc}')
             return
         for outcome in outcomes:
+            self._publish_stereo(outcome)
+
+    def _on_clock_jump(self, delta):
+        for outcome in self._perception.on_clock_jump(delta):
             self._publish_stereo(outcome)
 
     def _on_image(self, side, msg):
