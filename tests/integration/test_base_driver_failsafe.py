@@ -18,7 +18,8 @@ import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_srvs.srv import SetBool
-from support.rosgraph import NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
+from support.rosgraph import (new_domain_id, NodeProcess, Probe, SENSOR_RECORD_QOS, wait_for,
+                              wait_for_time)
 from trajectory_msgs.msg import JointTrajectory
 
 pytestmark = pytest.mark.integration
@@ -59,7 +60,7 @@ class Rig:
 
     def wait_sim(self, duration):
         end = self.now() + duration
-        wait_for(lambda: self.now() >= end, 10.0 * duration + 10.0, f'{duration} s sim time')
+        wait_for_time(self.now, end, f'{duration} s sim time')
         return self.now()
 
     def track(self, t0):

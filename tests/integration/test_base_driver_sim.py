@@ -19,7 +19,8 @@ import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from support.groundtruth import pose_to_matrix, yaw_of
-from support.rosgraph import node_parameters, NodeProcess, new_domain_id, Probe, wait_for
+from support.rosgraph import (new_domain_id, node_parameters, NodeProcess, Probe, wait_for,
+                              wait_for_time)
 from trajectory_msgs.msg import JointTrajectory
 
 pytestmark = pytest.mark.integration
@@ -85,7 +86,7 @@ class Rig:
 
     def wait_sim(self, duration):
         end = self.now() + duration
-        wait_for(lambda: self.now() >= end, 10.0 * duration + 10.0, f'{duration} s sim time')
+        wait_for_time(self.now, end, f'{duration} s sim time')
 
     def seen(self, latency):
         """The ground-truth pose ``latency`` s (sim) before the newest one."""

@@ -16,7 +16,7 @@ import math
 import os
 
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
 from head_kinematics.description import HEAD_JOINTS, load_description
 from head_kinematics.ros_utils import stamp_to_sec
 import numpy as np
@@ -28,7 +28,7 @@ from std_srvs.srv import Trigger
 from support.gaze_rig import assert_no_rejections
 from support.groundtruth import head_joints, model, target_in_base, yaw_of
 from support.rosgraph import (node_parameters, NodeProcess, new_domain_id, Probe,
-                              SENSOR_RECORD_QOS, wait_for)
+                              SENSOR_RECORD_QOS, wait_for, wait_for_time)
 
 pytestmark = pytest.mark.integration
 
@@ -116,6 +116,7 @@ class Rig:
         # The head commands' poses, stamped with their images' stamp (the commands themselves
         # carry a zero stamp: start at arrival).
         self.commands = p.recorder(JointState, 'gaze/desired_pose')
+        self.points = p.recorder(PointStamped, 'target/point')
         self.set_target_pub = p.publisher(PoseStamped, 'sim/set_target_pose')
         self.reset_client = p.client(Trigger, 'sim_bridge/reset')
         self.approach_client = p.client(Trigger, 'gaze_controller/approach')
@@ -137,8 +138,7 @@ class Rig:
     def wait_sim(self, duration):
         """Block until ``duration`` s of simulated time have passed; returns the sim time."""
         t_end = self.now() + duration
-        wait_for(lambda: self.now() >= t_end, 10.0 + 4.0 * duration,
-                 f'{duration:.1f} s of simulated time')
+        wait_for_time(self.now, t_end, f'{duration:.1f} s of simulated time')
         dead = [n for n, p in self.procs.items() if not p.alive()]
         assert not dead, f'processes died: {dead}'
         return self.now()
@@ -431,8 +431,15 @@ def test_same_wrong_model_in_perception_and_control_still_fixates(rig):
     rig.restart_perception(joint_offsets=OFFSETS, max_reprojection_error=50.0)
     rig.set_params('gaze_controller', virtual_mechanism__joint_offsets=OFFSETS)
     t_restart = rig.now()
+    # Tracked by the new perception: its target points (stamped after the restart; the old
+    # process has exited), then the controller's status on them. (The status alone may still
+    # say tracked on the old process' last points for target_timeout: the new one, still
+    # starting, would then miss the target's move below.)
+    wait_for(lambda: (m := rig.points.last()) is not None and stamp(m) > t_restart, 60.0,
+             'target points from the restarted stereo_perception')
+    t_points = stamp(rig.points.last())
     wait_for(lambda: any(v.get('target_lost') == '0' and 'vm_damping' in v
-                         for v in rig.status_values(t_restart)), 30.0, 'the target tracked')
+                         for v in rig.status_values(t_points)), 30.0, 'the target tracked')
     # A new place (12 deg away, still in view): the wrong model must bring the eyes there.
     rig.put_target_ahead(1.5, -0.1)
     t1 = rig.wait_sim(3.5)

@@ -20,7 +20,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS, load_description, WHEEL_JOINTS
 from head_kinematics.ros_utils import array_from_image, sec_to_stamp, stamp_to_sec
 from support import groundtruth
-from support.rosgraph import new_domain_id, NodeProcess, Probe, wait_for
+from support.rosgraph import (new_domain_id, NodeProcess, Probe, wait_for, wait_for_time)
 from rclpy.duration import Duration
 from sim_bridge.stepper import move_duration
 
@@ -88,7 +88,7 @@ class Bridge:
     def wait_sim(self, seconds):
         """Wait until ``seconds`` of simulated time have passed."""
         end = self.sim_time() + seconds
-        wait_for(lambda: self.sim_time() >= end, 10.0 + 3.0 * seconds, 'simulated time')
+        wait_for_time(self.sim_time, end)
 
     def set_parameter(self, name, value):
         req = SetParameters.Request()

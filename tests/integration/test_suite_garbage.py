@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from support.rosgraph import NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS, wait_for
+from support.rosgraph import (new_domain_id, NodeProcess, Probe, SENSOR_RECORD_QOS, wait_for,
+                              wait_for_time)
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 pytestmark = pytest.mark.integration
@@ -109,7 +110,7 @@ class Suite:
         The probe takes one message per subscription in turn, so after a stall the 120 Hz
         joint states can trail the clock: waiting for the clock alone counted too few."""
         t_end = self.now() + seconds
-        wait_for(lambda: self.now() >= t_end, timeout, f'{seconds} s of sim time')
+        wait_for_time(self.now, t_end, f'{seconds} s of sim time')
         self.wait_heard(t_end, timeout)
 
     def wait_heard(self, t, timeout=30.0):

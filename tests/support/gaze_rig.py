@@ -8,8 +8,9 @@ Waits are in simulated time. Errors: for the ``symmetric`` eye policy |du_l + du
 (0.072 deg) moves the image by 0.44 px.
 
 The rig runs in a namespace, with simulator parameters (e.g. split joint states) and the robot's
-joint names (``joint_names``) when asked. Set ``GAZE_TEST_PLOTS=<folder>`` to write a PNG of u / v
-and the joints per scenario.
+joint names (``joint_names``) when asked; ``launch`` gives a node further :class:`NodeProcess`
+arguments (``prefix``, ``env``: to start it on another host). Set ``GAZE_TEST_PLOTS=<folder>``
+to write a PNG of u / v and the joints per scenario.
 """
 
 import math
@@ -28,7 +29,7 @@ from std_srvs.srv import Trigger
 
 from .groundtruth import head_joints, model, target_in_base, yaw_of
 from .rosgraph import (node_parameters, NodeProcess, new_domain_id, Probe, SENSOR_RECORD_QOS,
-                       wait_for)
+                       wait_for, wait_for_time)
 
 DESC = load_description()
 CAM = DESC.cameras['left']
@@ -82,7 +83,7 @@ class Rig:
     """The four processes, a probe and helpers to drive scenarios in simulated time."""
 
     def __init__(self, namespace='', sim_params=None, params=None, joint_names=None,
-                 name='gaze_rig_probe'):
+                 name='gaze_rig_probe', launch=None):
         self.domain = new_domain_id()
         d = self.domain
         #: The robot's joint names (``joint_names`` of every node), in ALL_JOINTS order.
@@ -91,14 +92,11 @@ class Rig:
         if joint_names is not None:
             common['joint_names'] = self.joint_names
         sim = {'scenario': 'static', 'stats_period': 1.0, **common, **(sim_params or {})}
+        launch = launch or {}
         self.procs = [
-            NodeProcess('sim_bridge', 'sim_bridge', d, params=sim, namespace=namespace),
-            NodeProcess('stereo_perception', 'stereo_perception', d, params=common,
-                        namespace=namespace),
-            NodeProcess('base_driver', 'base_driver', d, params=common, namespace=namespace),
-            NodeProcess('gaze_controller', 'gaze_controller', d, params=common,
-                        namespace=namespace),
-        ]
+            NodeProcess(node, node, d, params=sim if node == 'sim_bridge' else common,
+                        namespace=namespace, **launch.get(node, {}))
+            for node in ('sim_bridge', 'stereo_perception', 'base_driver', 'gaze_controller')]
         p = self.probe = Probe(d, name=name, namespace=namespace)
         self.stats = p.recorder(DiagnosticArray, 'sim/stats')
         self.joints = p.recorder(JointState, 'joint_states', qos=SENSOR_RECORD_QOS)
@@ -138,8 +136,7 @@ class Rig:
     def wait_sim(self, duration):
         """Block until ``duration`` s of simulated time have passed."""
         t_end = self.now() + duration
-        wait_for(lambda: self.now() >= t_end, 5.0 + 4.0 * duration,
-                 f'{duration:.1f} s of simulated time')
+        wait_for_time(self.now, t_end, f'{duration:.1f} s of simulated time')
         self.assert_alive()
         return self.now()
 

@@ -311,6 +311,23 @@ def wait_for(predicate, timeout, what='condition', period=0.02):
     raise TimeoutError(f'timed out after {timeout:.1f} s waiting for {what}')
 
 
+def wait_for_time(now, t_end, what='simulated time', stall=20.0):
+    """Block until ``now()`` (a clock, s) reaches ``t_end``, however slowly it runs: a loaded
+    machine runs the simulator below real time. ``TimeoutError`` only when the clock does not
+    move for ``stall`` s (wall): then it has stopped."""
+    last, moved = now(), time.monotonic()
+    while True:
+        t = now()
+        if t >= t_end:
+            return
+        if t > last:
+            last, moved = t, time.monotonic()
+        elif time.monotonic() - moved > stall:
+            raise TimeoutError(f'waiting for {what}: the clock stood still at {t:.3f} s for '
+                               f'{stall:.0f} s, {t_end - t:.3f} s short')
+        time.sleep(0.02)
+
+
 def node_parameters(node):
     """The ``ros__parameters`` of ``config/<node>.yaml`` (keyed ``/**/<node>``)."""
     import yaml
