@@ -31,16 +31,30 @@
     prediction_gap: 0.06             # [s] late points: cycles on the predicted target
     max_stamp_age: 1.0               # [s] older points / pixels / joint states are dropped
     max_stamp_future: 0.1            # [s] points / pixels / joint states further ahead dropped
-    # Search while the target is lost: the eyes alone (neck and base hold) visit the centre,
-    # then the corners (+-a pan, +-t tilt) around it, first toward where the target was last
-    # seen (left / right, down / up; left and down at start-up). The five views tile
-    # +-(a + 29.7 deg) x +-(t + 23.2 deg) when a < 59 deg and t < 46 deg.
-    search: true                     # false: the eyes hold too
+    # Search while the target is lost, escalating eyes -> head -> base (each stage runs its
+    # pattern once, then the next; after search_max_stage it starts over), every stage toward
+    # where the target was last seen first (left / right, down / up; left and down at start-up).
+    # eyes: the neck and the base hold, the eyes visit the centre, then the corners (+-a pan,
+    #   +-t tilt) around it; the five views tile +-(a + 29.7 deg) x +-(t + 23.2 deg) when
+    #   a < 59 deg and t < 46 deg.
+    # head: the neck to each side (+-P, eyes +-a) and up and down (+-T, eyes +-t): the views
+    #   reach +-(P + a + 29.7 deg) and +-(T + t + 23.2 deg).
+    # base: neck and eyes toward the turn's side, level; the base turns on the spot in steps
+    #   (one base_driver/goal each, at its max_yaw_rate), resting search_dwell after each, for
+    #   one full turn (in the next rounds with the head tilted as at the head stage's upper
+    #   and lower points, first toward where the target was last seen, then the other way).
+    # The first pixel of either camera ends the search (a turning base gets a stop goal).
+    search: true                     # false: the head and the base hold
+    search_max_stage: base           # eyes | head | base: the highest stage
     search_delay: 0.5                # [s] after the loss, and this long without point or pixel
-    search_pan_amplitude: 0.6        # [rad] 34 deg (eye pan range 45 deg; view +-29.7 deg)
-    search_tilt_amplitude: 0.35      # [rad] 20 deg (eye tilt range 45 deg; view +-23.2 deg)
-    search_dwell: 0.2                # [s] rest at each point
-    search_speed: 2.5                # [rad/s] 143 deg/s set-point speed (eye max 200 deg/s)
+    search_pan_amplitude: 0.6        # [rad] a: 34 deg (eye pan range 45 deg; view +-29.7 deg)
+    search_tilt_amplitude: 0.35      # [rad] t: 20 deg (eye tilt range 45 deg; view +-23.2 deg)
+    search_dwell: 0.2                # [s] rest at each point and after each base step
+    search_speed: 2.5                # [rad/s] 143 deg/s eye set-point speed (eye max 200 deg/s)
+    search_head_pan_amplitude: 0.5235987755982988    # [rad] P: 30 deg (neck pan range)
+    search_head_tilt_amplitude: 0.5235987755982988   # [rad] T: 30 deg (neck tilt range)
+    search_head_speed: 0.7           # [rad/s] 40 deg/s neck set-point speed (neck max 43 deg/s)
+    search_base_step: 2.967          # [rad] 170 deg per step: 170, 170, 20 deg a full turn
     # Strategy hierarchy (paper 002, gaze_math.md A). Each working limit must not exceed its
     # trigger (refused at start-up and at run time: the head would turn away from the target).
     hierarchy:

@@ -54,5 +54,8 @@ def test_shared_and_hierarchy_entries_are_the_defaults():
     params = flat_params()
     for spec in CONTROLLER_PARAMETERS + HierarchyStrategy.PARAMETERS:
         assert spec.name in params, f'{spec.name} missing from the file'
-        assert params[spec.name] == pytest.approx(spec.default, rel=1e-12), spec.name
+        if isinstance(spec.default, str):
+            assert params[spec.name] == spec.default, spec.name
+        else:
+            assert params[spec.name] == pytest.approx(spec.default, rel=1e-12), spec.name
     HierarchyParams(params, HeadGeometry(HeadModel()))  # the file's combination is accepted

@@ -1,11 +1,12 @@
-"""The eyes' search while the target is lost (gaze_controller.controller), without ROS: the
-pattern, the set-point sweep, and the controller's transitions (start-up, loss, a pixel or a
-point ending it, idle, the parameter switch, bad parameters)."""
+"""The controller's side of the search while the target is lost (gaze_controller.controller,
+without ROS): when it starts, which stage runs (eyes, head, base), what it commands (head set-
+points, base goals), what ends it (a pixel or a point), idle, the parameter switch, bad
+parameters. The search's own patterns and stages are tested in test_search.py."""
 
 import math
 
-from gaze_controller.controller import (CONTROLLER_PARAMETERS, CycleOutput, EyeSearch,
-                                        GazeController, search_pattern)
+from gaze_controller.controller import CONTROLLER_PARAMETERS, CycleOutput, GazeController
+from gaze_controller.search import search_pattern
 from head_kinematics.description import HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
 import numpy as np
@@ -18,40 +19,57 @@ T = DEFAULTS['search_tilt_amplitude']
 SPEED = DEFAULTS['search_speed']
 DWELL = DEFAULTS['search_dwell']
 DELAY = DEFAULTS['search_delay']
+STEP = DEFAULTS['search_base_step']
+HEAD_PAN = DEFAULTS['search_head_pan_amplitude']
+HEAD_TILT = DEFAULTS['search_head_tilt_amplitude']
 TICK = 1.0 / 30.0
-# Half the horizontal / vertical view of a camera (rad): 200 / 350 and 150 / 350 px.
-HALF_VIEW_U = math.atan2(200.0, 350.0)
-HALF_VIEW_V = math.atan2(150.0, 350.0)
+BASE = MODEL.description.base
 
 
-def joints(q):
+def joints(q, yaw=0.0):
+    """Joint readings of head joints ``q`` and a base turned on the spot by ``yaw`` (rad)."""
     out = {n: (float(v), 0.0) for n, v in zip(HEAD_JOINTS, q)}
-    out['left_wheel'] = (0.0, 0.0)
-    out['right_wheel'] = (0.0, 0.0)
+    wheel = yaw * BASE.wheel_separation / (2.0 * BASE.wheel_radius)
+    out['left_wheel'] = (-wheel, 0.0)
+    out['right_wheel'] = (wheel, 0.0)
     return out
 
 
 class Robot:
-    """A controller and a head that reaches each command by the next tick (t in s)."""
+    """A controller, a head that reaches each command by the next tick and a base that turns
+    to its goals at 1.5 rad/s (t in s)."""
 
     def __init__(self, q=None, **params):
         self.c = GazeController(MODEL, {'mode': 'track', 'strategy': 'hierarchy',
                                         'eye_policy': 'symmetric', 'actuation_lead': 0.0,
                                         **params})
         self.q = np.zeros(6) if q is None else np.array(q, dtype=float)
+        self.yaw = 0.0
+        self.heading = None   # the goal heading the base turns to, None at rest
+        self.goals = []       # (t, yaw relative to the base then) of every goal
         self.t = 1.0
         self.c.on_joint_state(self.t, joints(self.q))
+
+    def apply(self, out):
+        if out is None or isinstance(out, tuple):
+            return
+        if out.head is not None:
+            self.q = out.head.copy()
+        if out.goal is not None:
+            _, yaw, forward = out.goal
+            assert forward == 0.0  # the search only turns on the spot
+            self.goals.append((self.t, yaw))
+            self.heading = None if yaw == 0.0 else self.yaw + yaw
 
     def tick(self, dt=TICK):
         """Advance dt, report the joints, run the periodic checks; the search output or None."""
         self.t += dt
-        self.c.on_joint_state(self.t, joints(self.q))
-        hold = self.c.check_timeout(self.t)
-        if hold is not None and hold.head is not None:
-            self.q = hold.head.copy()
+        if self.heading is not None:
+            self.yaw += float(np.clip(self.heading - self.yaw, -1.5 * dt, 1.5 * dt))
+        self.c.on_joint_state(self.t, joints(self.q, self.yaw))
+        self.apply(self.c.check_timeout(self.t))
         out = self.c.search_cycle(self.t)
-        if out is not None:
-            self.q = out.head.copy()
+        self.apply(out)
         return out
 
     def run(self, duration):
@@ -62,115 +80,25 @@ class Robot:
             rows.append((self.t, out, self.q.copy()))
         return rows
 
+    def run_until(self, predicate, limit):
+        """Ticks until ``predicate(status)`` holds (status: base_status); the rows meanwhile."""
+        rows = []
+        while not predicate(self.c.base_status(self.t)):
+            out = self.tick()
+            rows.append((self.t, out, self.q.copy()))
+            assert len(rows) * TICK < limit, f'not within {limit} s'
+        return rows
+
     def point(self, xyz):
         self.t += TICK
-        self.c.on_joint_state(self.t, joints(self.q))
+        self.c.on_joint_state(self.t, joints(self.q, self.yaw))
         out = self.c.on_target(self.t, np.asarray(xyz, dtype=float), self.t + 0.01)
-        if isinstance(out, CycleOutput) and out.head is not None:
-            self.q = out.head.copy()
+        self.apply(out)
         return out
 
 
-# -- the pattern -------------------------------------------------------------------------------
-
-def test_pattern_centre_then_corners_left_and_down_first_and_mirrored():
-    left = search_pattern(A, T)
-    assert left == [(0.0, 0.0), (A, T), (A, -T), (-A, -T), (-A, T)]
-    right = search_pattern(A, T, first_side=-1.0)
-    assert right == [(-p, t) for p, t in left]
-    up = search_pattern(A, T, first_tilt_side=-1.0)
-    assert up == [(p, -t) for p, t in left]
-    moves = np.abs(np.diff(np.array(left + left[:1]), axis=0))
-    assert moves[:, 0].max() <= 2.0 * A and moves[:, 1].max() <= 2.0 * T
-
-
-def seen_somewhere(vertices, az, el, distance=3.0):
-    """A target at azimuth / elevation (rad) from between the cameras (home neck) lands inside
-    one image (2 px in) at some point of the pattern, on the robot's camera model."""
-    centre = np.array([0.03, 0.0, 1.25])
-    p = centre + distance * np.array([math.cos(el) * math.cos(az),
-                                      math.cos(el) * math.sin(az), math.sin(el)])
-    width, height = MODEL.camera['left'].width, MODEL.camera['left'].height
-    for pan, tilt in vertices:
-        for uv in MODEL.project_both(np.array([0.0, 0.0, pan, tilt, pan, tilt]), p):
-            if 2.0 <= uv[0] <= width - 3.0 and 2.0 <= uv[1] <= height - 3.0:
-                return True
-    return False
-
-
-def test_pattern_views_cover_the_field_without_gaps():
-    """Defaults: +-62 deg x +-38 deg (the approach target sits at 35 deg) and a 38 deg cone
-    (the step scenario's targets lie within 40 deg); nothing there is missed at the points."""
-    vertices = search_pattern(A, T)
-    for az in np.radians(np.linspace(-62.0, 62.0, 32)):
-        for el in np.radians(np.linspace(-38.0, 38.0, 20)):
-            assert seen_somewhere(vertices, az, el), (math.degrees(az), math.degrees(el))
-    for angle in np.radians(np.linspace(0.0, 360.0, 37)):
-        az, el = math.radians(38.0) * math.cos(angle), math.radians(38.0) * math.sin(angle)
-        assert seen_somewhere(vertices, az, el), (math.degrees(az), math.degrees(el))
-    # Without the centre the middle strip would be missed: the test can tell a gap.
-    assert not seen_somewhere(vertices[1:], 0.0, math.radians(-1.0))
-
-
-def test_pattern_with_a_zero_amplitude_is_one_line():
-    assert search_pattern(A, 0.0) == [(0.0, 0.0), (A, 0.0), (-A, 0.0)]
-    assert search_pattern(0.0, T) == [(0.0, 0.0), (0.0, T), (0.0, -T)]
-    assert search_pattern(0.0, 0.0) == [(0.0, 0.0)]
-
-
-@pytest.mark.parametrize('a, t', [(-0.1, 0.2), (0.3, math.nan), (math.inf, 0.0)])
-def test_pattern_refuses_bad_amplitudes(a, t):
-    with pytest.raises(ValueError, match='amplitudes'):
-        search_pattern(a, t)
-
-
-# -- the sweep ---------------------------------------------------------------------------------
-
-def test_sweep_moves_at_the_speed_and_rests_at_every_point_in_order():
-    vertices = search_pattern(A, T)
-    sweep = EyeSearch(vertices, SPEED, DWELL, (0.2, -0.1), 0.0)
-    eyes = np.array([0.2, -0.1])
-    visits, rests, prev = [], {}, eyes.copy()
-    t = 0.0
-    for _ in range(int(15.0 / TICK)):
-        t += TICK
-        i = sweep.index
-        sp = np.array(sweep.update(t, eyes))
-        assert np.max(np.abs(sp - prev)) <= SPEED * TICK + 1e-12  # never faster than the speed
-        prev = sp
-        eyes = sp  # an ideal head: at the set-point by the next tick
-        if np.allclose(sp, vertices[i], atol=1e-12):
-            if not visits or visits[-1] != i:
-                visits.append(i)
-            rests[len(visits)] = rests.get(len(visits), 0.0) + TICK
-    # One whole sweep in order, then it starts again.
-    assert visits[:len(vertices) + 1] == list(range(len(vertices))) + [0]
-    # Every rest lasts the dwell (to a tick or two: the arrival, the eyes catching up).
-    full = [rests[k] for k in range(1, len(vertices) + 1)]
-    assert all(DWELL <= r <= DWELL + 3 * TICK + 1e-9 for r in full), full
-
-
-def test_sweep_waits_for_eyes_that_lag_then_goes_on_if_they_never_arrive():
-    sweep = EyeSearch([(0.3, 0.0), (-0.3, 0.0)], SPEED, DWELL, (0.3, 0.0), 0.0)
-    # The eyes lag 0.1 rad behind: the dwell waits for them, then SETTLE_MAX gives up.
-    t = 0.0
-    while sweep.index == 0:
-        t += TICK
-        sweep.update(t, (0.2, 0.0))
-        assert t < 5.0
-    assert t == pytest.approx(EyeSearch.SETTLE_MAX + DWELL, abs=2 * TICK)
-    sweep = EyeSearch([(0.3, 0.0), (-0.3, 0.0)], SPEED, DWELL, (0.3, 0.0), 0.0)
-    t = 0.0
-    while sweep.index == 0:
-        t += TICK
-        sweep.update(t, (0.3, 0.0))
-    assert t == pytest.approx(DWELL, abs=2 * TICK)
-
-
-def test_sweep_after_a_long_gap_moves_a_bounded_step():
-    sweep = EyeSearch([(0.6, 0.0)], SPEED, DWELL, (0.0, 0.0), 0.0)
-    pan, _ = sweep.update(5.0)
-    assert pan == pytest.approx(SPEED * EyeSearch.MAX_STEP)
+def stage_is(name):
+    return lambda status: status['search_stage'] == name
 
 
 # -- the controller ----------------------------------------------------------------------------
@@ -192,16 +120,72 @@ def test_at_start_up_the_eyes_alone_search_after_the_delay():
     pans = [out.head[2] for out in outs]
     assert max(pans) > 0.3  # left first (no side known at start-up)
     assert np.all(np.abs(np.diff(pans)) <= SPEED * TICK + 1e-9)
+    status = r.c.base_status(r.t)
+    assert status['search_stage'] == 'eyes' and status['level'] == 'search:eyes'
 
 
-def test_a_whole_sweep_reaches_every_point_of_the_pattern():
+def test_the_eyes_stage_reaches_every_point_of_the_pattern_before_the_head_joins():
     r = Robot()
-    rows = r.run(DELAY + 12.0)
+    rows = r.run_until(stage_is('head'), DELAY + 5.0)
     q = np.array([row[2] for row in rows])
-    assert all(MODEL.within_limits(out.head) for _, out, _ in rows if out is not None)
+    assert np.abs(q[:, :2]).max() == 0.0 and not r.goals
     for pan, tilt in search_pattern(A, T):
         hit = np.abs(q[:, 2] - pan) + np.abs(q[:, 3] - tilt) < 1e-9
         assert hit.any(), (pan, tilt)
+
+
+def test_the_head_then_the_base_join_and_after_a_full_turn_the_eyes_again():
+    r = Robot()
+    r.run_until(stage_is('head'), DELAY + 5.0)
+    rows = r.run_until(stage_is('base'), 8.0)
+    # Head: the neck reaches both sides, up and down; the base holds (no goal).
+    q = np.array([row[2] for row in rows])
+    assert q[:, 0].max() == pytest.approx(HEAD_PAN) and q[:, 0].min() == pytest.approx(-HEAD_PAN)
+    assert q[:, 1].max() == pytest.approx(HEAD_TILT) and q[:, 1].min() == pytest.approx(-HEAD_TILT)
+    assert np.array_equal(q[:, 2], q[:, 4]) and np.array_equal(q[:, 3], q[:, 5])
+    assert not r.goals and r.c.base_status(r.t)['level'] == 'search:base'
+    # Base: goals turning on the spot toward the left (the side looked at first), in steps.
+    rows = r.run_until(stage_is('eyes'), 15.0)
+    yaws = [yaw for _, yaw in r.goals]
+    assert yaws[0] == pytest.approx(STEP, abs=1e-6)
+    assert len(yaws) == math.ceil(2.0 * math.pi / STEP) and all(y > 0.0 for y in yaws)
+    assert r.yaw == pytest.approx(2.0 * math.pi, abs=0.05)
+    q = rows[-1][2]
+    assert q[0] == pytest.approx(HEAD_PAN) and q[2] == pytest.approx(A)  # leading the turn
+    assert all(out.goal is None or out.desired['base_yaw'] == out.goal[1]
+               for _, out, _ in rows if out is not None)
+
+
+def test_a_pixel_while_the_base_turns_stops_it_and_ends_the_search():
+    r = Robot()
+    r.run_until(stage_is('base'), DELAY + 12.0)
+    r.run(0.5)
+    assert r.heading is not None and len(r.goals) == 1  # turning
+    out = r.c.on_pixel('left', r.t, 390.0, 150.0, r.t + 0.01)
+    assert isinstance(out, CycleOutput) and out.goal is not None and out.goal[1:] == (0.0, 0.0)
+    r.apply(out)
+    status = r.c.base_status(r.t)
+    assert status['searching'] == 0.0 and status['search_stage'] == 'none'
+    assert status['level'] == 'eyes'
+    assert all(o is None or o.goal is None for _, o, _ in r.run(DELAY - 2 * TICK))
+
+
+def test_a_search_switched_off_while_the_base_turns_stops_it():
+    r = Robot()
+    r.run_until(stage_is('base'), DELAY + 12.0)
+    r.run(0.3)
+    r.c.set_params({'search': False})
+    out = r.tick()
+    assert out is not None and out.goal[1:] == (0.0, 0.0) and r.heading is None
+    assert all(o is None for _, o, _ in r.run(1.0))  # one stop goal, nothing else
+
+
+def test_max_stage_eyes_keeps_the_neck_and_the_base_still():
+    r = Robot(search_max_stage='eyes')
+    rows = r.run(DELAY + 12.0)
+    q = np.array([row[2] for row in rows])
+    assert np.abs(q[:, :2]).max() == 0.0 and np.ptp(q[:, 2]) > 1.0 and not r.goals
+    assert r.c.base_status(r.t)['search_stage'] == 'eyes'
 
 
 def test_after_a_loss_the_neck_holds_and_the_sweep_starts_toward_where_the_target_went():
@@ -212,9 +196,9 @@ def test_after_a_loss_the_neck_holds_and_the_sweep_starts_toward_where_the_targe
     rows = r.run(0.5 - TICK)
     assert all(out is None for _, out, _ in rows)  # not lost yet: no search
     assert r.c.base_status(r.t)['target_lost'] == 0.0
-    rows = r.run(5.0)
+    rows = r.run_until(stage_is('head'), 5.0)  # the eyes stage
     assert r.c.base_status(r.t)['target_lost'] == 1.0
-    outs = [out for _, out, _ in rows if out is not None]
+    outs = [out for _, out, _ in rows[:-1] if out is not None]
     assert outs and all(np.array_equal(o.head[:2], neck) for o in outs)
     pans = [o.head[2] for o in outs]
     assert min(pans) < -0.3 and pans.index(min(pans)) < pans.index(max(pans))  # right first
@@ -294,6 +278,11 @@ def test_a_head_that_jumps_restarts_the_sweep_from_its_new_pose():
     ({'search_pan_amplitude': 0.9}, 'search_pan_amplitude'),
     ({'search_tilt_amplitude': 0.8}, 'search_tilt_amplitude'),
     ({'search_speed': 3.6}, 'search_speed'),
+    ({'search_head_pan_amplitude': 0.6}, 'search_head_pan_amplitude'),
+    ({'search_head_tilt_amplitude': 0.6}, 'search_head_tilt_amplitude'),
+    ({'search_head_speed': 0.8}, 'search_head_speed'),
+    ({'search_base_step': 3.2}, 'search_base_step'),
+    ({'search_max_stage': 'legs'}, 'search_max_stage'),
 ])
 def test_bad_search_parameters_are_refused(params, name):
     with pytest.raises(ValueError, match=name):

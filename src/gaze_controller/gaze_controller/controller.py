@@ -16,9 +16,11 @@ the clock) into :class:`CycleOutput` commands. Around the strategy's geometry it
   this controller had the base moving, the base stops (one zero goal); a new point resumes
   tracking;
 * search: while the target is lost (or was never seen) and neither a point nor a pixel came
-  for ``search_delay``, the eyes alone sweep :func:`search_pattern` conjugately at
-  ``search_speed`` (the neck holds, the base is not commanded); the first pixel of either
-  camera ends it (one-camera look-and-move, then tracking);
+  for ``search_delay``, :class:`~gaze_controller.search.Search` escalates from the eyes alone
+  (the neck holds, the base is not commanded) to the head (neck and eyes) and then to the base
+  turning on the spot in steps (base goals, one per step), up to ``search_max_stage``; the
+  first pixel of either camera ends it (a stop goal if the base turns, one-camera
+  look-and-move, then tracking);
 * base goals only while the base is needed: goals flow while the strategy moves the base, then
   one zero (stop) goal when it should stop; nothing while the base is not needed, so a user's
   ``cmd_vel`` is never overridden by goals that ask for nothing. Switching to ``idle`` (the
@@ -42,6 +44,7 @@ from head_kinematics.joint_states import JointTracker, PAIR_MAX_GAP
 from head_kinematics.stamps import stamp_problem
 
 from .geometry import HeadGeometry
+from .search import check_search_config, Search, SearchConfig, STAGES
 from .strategy import BaseState, make_strategy, ParameterSpec
 
 __all__ = [
@@ -49,8 +52,7 @@ __all__ = [
     'CONTROLLER_PARAMETERS',
     'ControllerConfig',
     'check_search',
-    'search_pattern',
-    'EyeSearch',
+    'search_config',
     'BaseOdometry',
     'TargetPredictor',
     'CycleOutput',
@@ -93,23 +95,42 @@ CONTROLLER_PARAMETERS = (
                   'clock) are dropped', 's', 0.01, 10.0),
     ParameterSpec('max_stamp_future', 0.1, 'target points and pixels stamped further ahead of '
                   'the node clock are dropped', 's', 0.0, 10.0),
-    ParameterSpec('search', True, 'while the target is lost the eyes sweep the search pattern '
-                  '(the head and the base hold); false: the eyes hold too'),
+    ParameterSpec('search', True, 'while the target is lost the search looks for it, escalating '
+                  'from the eyes to the head to the base (search_max_stage); false: the head '
+                  'and the base hold'),
+    ParameterSpec('search_max_stage', 'base', 'highest stage of the search: eyes (the neck and '
+                  'the base hold), head (the base holds) or base (turns on the spot); each '
+                  'runs its pattern once, then the next; after the highest it starts over',
+                  choices=STAGES),
     ParameterSpec('search_delay', 0.5, 'the search starts once the target is lost and neither a '
                   'target point nor a pixel arrived for this long (since start-up or since the '
                   'newest one); so after max(target_timeout, search_delay) of silence', 's',
                   0.0, 10.0),
-    ParameterSpec('search_pan_amplitude', 0.6, 'search pattern: eye pan of its corners (+-a); '
+    ParameterSpec('search_pan_amplitude', 0.6, 'eyes stage: eye pan of its corners (+-a); '
                   'within the eye pan range and below the horizontal view (59 deg) so that '
-                  'the views overlap', 'rad', 0.0, 0.7854),
-    ParameterSpec('search_tilt_amplitude', 0.35, 'search pattern: eye tilt of its corners '
+                  'the views overlap; the head and base stages turn the eyes by it too', 'rad',
+                  0.0, 0.7854),
+    ParameterSpec('search_tilt_amplitude', 0.35, 'eyes stage: eye tilt of its corners '
                   '(+-t; 0: one row); within the eye tilt range and below the vertical view '
-                  '(46 deg)', 'rad', 0.0, 0.7854),
-    ParameterSpec('search_dwell', 0.2, 'search pattern: time the eyes rest at each point once '
-                  'there (a few camera frames and the perception latency)', 's', 0.0, 5.0),
-    ParameterSpec('search_speed', 2.5, "search pattern: speed of the eyes' set-point between "
-                  "points (at most the eye steppers' max speed; the camera still sees the "
-                  'target during a move)', 'rad/s', 0.05, 3.4907),
+                  '(46 deg); the head stage tilts the eyes by it too', 'rad', 0.0, 0.7854),
+    ParameterSpec('search_dwell', 0.2, 'time the joints rest at each point of a pattern once '
+                  'there, and the base after each turn step (a few camera frames and the '
+                  'perception latency)', 's', 0.0, 5.0),
+    ParameterSpec('search_speed', 2.5, "speed of the eyes' set-point between points (at most "
+                  "the eye steppers' max speed; the cameras still see the target during a "
+                  'move)', 'rad/s', 0.05, 3.4907),
+    ParameterSpec('search_head_pan_amplitude', 0.5235987755982988, 'head stage: neck pan of '
+                  'its side points (+-P, the eyes turned by +-a beside it); within the neck '
+                  'pan range; 0: no side points', 'rad', 0.0, 0.7854),
+    ParameterSpec('search_head_tilt_amplitude', 0.5235987755982988, 'head stage: neck tilt of '
+                  'its upper and lower points (+-T, the eyes tilted by +-t beside it); within '
+                  'the neck tilt range; 0: no upper and lower points', 'rad', 0.0, 0.7854),
+    ParameterSpec('search_head_speed', 0.7, "speed of the neck's set-point between points (at "
+                  "most the neck steppers' max speed)", 'rad/s', 0.05, 3.4907),
+    ParameterSpec('search_base_step', 2.967, 'base stage: base turn per step, one base goal '
+                  "each (turned at base_driver's max_yaw_rate and yaw_acceleration), toward "
+                  'the side the target was last seen on, ceil(2 pi / step) steps for one full '
+                  'turn', 'rad', 0.1, 3.0),
 )
 
 
@@ -131,11 +152,16 @@ class ControllerConfig:
     max_stamp_age: float = 1.0
     max_stamp_future: float = 0.1
     search: bool = True
+    search_max_stage: str = 'base'
     search_delay: float = 0.5
     search_pan_amplitude: float = 0.6
     search_tilt_amplitude: float = 0.35
     search_dwell: float = 0.2
     search_speed: float = 2.5
+    search_head_pan_amplitude: float = 0.5235987755982988
+    search_head_tilt_amplitude: float = 0.5235987755982988
+    search_head_speed: float = 0.7
+    search_base_step: float = 2.967
 
     @classmethod
     def from_params(cls, params):
@@ -144,119 +170,33 @@ class ControllerConfig:
         return cls(**{k: kinds[k](v) for k, v in params.items() if k in kinds})
 
 
+def search_config(cfg):
+    """The :class:`~gaze_controller.search.SearchConfig` of a :class:`ControllerConfig`."""
+    return SearchConfig(
+        eye_pan_amplitude=cfg.search_pan_amplitude, eye_tilt_amplitude=cfg.search_tilt_amplitude,
+        eye_speed=cfg.search_speed, head_pan_amplitude=cfg.search_head_pan_amplitude,
+        head_tilt_amplitude=cfg.search_head_tilt_amplitude, head_speed=cfg.search_head_speed,
+        dwell=cfg.search_dwell, base_step=cfg.search_base_step, max_stage=cfg.search_max_stage)
+
+
+#: The search's fields and the controller parameters they come from (for the error messages).
+_SEARCH_NAMES = {'eye_pan_amplitude': 'search_pan_amplitude',
+                 'eye_tilt_amplitude': 'search_tilt_amplitude', 'eye_speed': 'search_speed',
+                 'head_pan_amplitude': 'search_head_pan_amplitude',
+                 'head_tilt_amplitude': 'search_head_tilt_amplitude',
+                 'head_speed': 'search_head_speed', 'base_step': 'search_base_step',
+                 'dwell': 'search_dwell', 'max_stage': 'search_max_stage'}
+
+
 def check_search(cfg, model):
-    """Raise ``ValueError`` naming the parameter if the search pattern does not fit the eyes.
-
-    The amplitudes must lie inside both eyes' pan / tilt ranges (a clamped point would make
-    the pattern lopsided) and the speed must not exceed the slowest eye joint's max speed (a
-    set-point running ahead of the stepper would make it lag and skip the dwell).
-    """
-    joints = model.description.joints
-    for name, axis in (('search_pan_amplitude', 'pan'), ('search_tilt_amplitude', 'tilt')):
-        value = getattr(cfg, name)
-        for side in ('left', 'right'):
-            spec = joints[f'{side}_eye_{axis}']
-            if value > min(-spec.lower, spec.upper):
-                raise ValueError(f'parameter {name!r}: {value!r} rad lies beyond the '
-                                 f'{side}_eye_{axis} range [{spec.lower!r}, {spec.upper!r}]')
-    slowest = min(joints[f'{s}_eye_{a}'].max_velocity
-                  for s in ('left', 'right') for a in ('pan', 'tilt'))
-    if cfg.search_speed > slowest:
-        raise ValueError(f"parameter 'search_speed': {cfg.search_speed!r} rad/s exceeds the "
-                         f"eye steppers' max speed {slowest!r} rad/s")
-
-
-# -- search ------------------------------------------------------------------------------------
-
-def search_pattern(pan_amplitude, tilt_amplitude, first_side=1.0, first_tilt_side=1.0):
-    """Vertices ``[(pan, tilt), ...]`` (rad, URDF signs: pan + left, tilt + down) of a search.
-
-    The centre, then the four corners of the a x t box, around it:
-    (0, 0), (s a, r t), (s a, -r t), (-s a, -r t), (-s a, r t); a = ``pan_amplitude``,
-    t = ``tilt_amplitude``, s the sign of ``first_side`` (+1: left first), r that of
-    ``first_tilt_side`` (+1: down first). With each amplitude below the camera's view
-    (a < 2 x its half view, t likewise) a corner's view overlaps the centre's, so the five
-    views tile nearly all of +-(a + half view) x +-(t + half view); edge midpoints would add
-    little but time. Toward the diagonals a corner's footprint shrinks (projection): the
-    defaults (34 deg, 20 deg) cover +-62 deg x +-38 deg and every direction within 38 deg
-    of the head's axis at the dwell points (the moves between them sweep the rest); a t
-    above 22 deg opens gaps between the centre's and the corners' views. A sweep then
-    starts again at (0, 0). With a zero amplitude the pattern is the line (0, 0), (s a, 0),
-    (-s a, 0) or (0, 0), (0, r t), (0, -r t).
-    """
-    a, t = float(pan_amplitude), float(tilt_amplitude)
-    if not (math.isfinite(a) and math.isfinite(t)) or a < 0.0 or t < 0.0:
-        raise ValueError(f'amplitudes must be finite and >= 0, got {pan_amplitude!r}, '
-                         f'{tilt_amplitude!r}')
-    a = -a if first_side < 0.0 else a
-    t = -t if first_tilt_side < 0.0 else t
-    if a == 0.0 and t == 0.0:
-        return [(0.0, 0.0)]
-    if t == 0.0:
-        return [(0.0, 0.0), (a, 0.0), (-a, 0.0)]
-    if a == 0.0:
-        return [(0.0, 0.0), (0.0, t), (0.0, -t)]
-    return [(0.0, 0.0), (a, t), (a, -t), (-a, -t), (-a, t)]
-
-
-class EyeSearch:
-    """The eyes' conjugate set-point (pan, tilt) (rad) moving through search vertices.
-
-    Between vertices the set-point moves in a straight line at ``speed`` (rad/s, on each axis
-    at most), so the steppers follow it at a steady speed instead of slewing at their maximum.
-    At a vertex it rests ``dwell`` s, counted once the measured eyes got there (within
-    ``ARRIVED`` rad), or ``SETTLE_MAX`` s after the set-point did if they cannot. After the
-    last vertex it starts again at the first.
-    """
-
-    ARRIVED = 0.01
-    SETTLE_MAX = 0.5
-    #: A longer gap between updates (a busy machine) moves the set-point by this much time only.
-    MAX_STEP = 0.2
-
-    def __init__(self, vertices, speed, dwell, start, now):
-        if not vertices:
-            raise ValueError('a search needs at least one vertex')
-        if not (speed > 0.0 and dwell >= 0.0):
-            raise ValueError(f'speed must be > 0 and dwell >= 0, got {speed!r}, {dwell!r}')
-        self.vertices = [np.array(v, dtype=float) for v in vertices]
-        self.speed = float(speed)
-        self.dwell = float(dwell)
-        self.setpoint = np.array(start, dtype=float)
-        self.index = 0
-        self.time = float(now)
-        self._reached_at = None   # node time the set-point reached the vertex
-        self._rest_from = None    # node time the dwell started
-
-    @property
-    def target(self):
-        """The vertex (pan, tilt) (rad) the set-point is heading for or resting at."""
-        return self.vertices[self.index]
-
-    def update(self, now, measured=None):
-        """The set-point (pan, tilt) (rad) at node time ``now`` (s); ``measured``: the eyes'
-        mean (pan, tilt) (rad) or None."""
-        dt = min(max(float(now) - self.time, 0.0), self.MAX_STEP)
-        self.time = float(now)
-        d = self.target - self.setpoint
-        dist = float(np.max(np.abs(d)))
-        if dist > 0.0:
-            step = self.speed * dt
-            self.setpoint = self.target.copy() if step >= dist else self.setpoint + d * (
-                step / dist)
-            if step < dist:
-                return tuple(self.setpoint)
-        if self._reached_at is None:
-            self._reached_at = now
-        if self._rest_from is None:
-            there = measured is not None and np.max(np.abs(
-                np.asarray(measured, dtype=float) - self.target)) <= self.ARRIVED
-            if there or now - self._reached_at >= self.SETTLE_MAX:
-                self._rest_from = now
-        if self._rest_from is not None and now - self._rest_from >= self.dwell:
-            self.index = (self.index + 1) % len(self.vertices)
-            self._reached_at = self._rest_from = None
-        return tuple(self.setpoint)
+    """Raise ``ValueError`` naming the parameter if the search does not fit the robot
+    (:func:`~gaze_controller.search.check_search_config`)."""
+    try:
+        check_search_config(search_config(cfg), model.description.joints)
+    except ValueError as exc:
+        field_name, _, rest = str(exc).partition(':')
+        raise ValueError(f'parameter {_SEARCH_NAMES.get(field_name, field_name)!r}:{rest}') \
+            from None
 
 
 # -- odometry ----------------------------------------------------------------------------------
@@ -477,8 +417,7 @@ class GazeController:
         self.head_velocity = None
         self.last_input_time = None      # node clock of the newest accepted point or pixel
         self._started = None             # node clock of the first search check (start-up)
-        self._search = None              # the running EyeSearch, None when not searching
-        self._search_neck = None         # neck joints (2,) (rad) held during the search
+        self._search = None              # the running Search, None when not searching
         self._neck_hold = None           # neck joints the last hold commanded
         self._target_side = (1.0, 1.0)   # the target last seen left (+1) / below (+1)
         self._restart_stamp = None       # stamp of the joint state the head jumped at
@@ -843,20 +782,21 @@ class GazeController:
         return out
 
     def search_cycle(self, now):
-        """Called periodically: while the target is lost the eyes sweep the search pattern.
+        """Called periodically: while the target is lost, the search's commands.
 
         Starts once the target is lost (``target_timeout`` without a point, or none yet) and
         neither a point nor a pixel arrived for ``search_delay`` (counted from start-up: the
-        first call with joint states). The neck holds where the loss left it, the eyes move
-        conjugately (equal pans, equal tilts) through :func:`search_pattern`, first toward the
-        side (left / right, then down / up) the target was last seen on relative to the head
-        (left, then down, at start-up); the base gets no goal. Returns a
-        :class:`CycleOutput` when the eyes' set-point moved, else None.
+        first call with joint states). :class:`~gaze_controller.search.Search` then escalates
+        from the eyes (the neck held where the loss left it) to the head and to the base (base
+        goals, one per turn step), up to ``search_max_stage``, each stage first toward the side
+        (left / right, then down / up) the target was last seen on relative to the head (left,
+        then down, at start-up); the eyes always move conjugately (equal pans, equal tilts).
+        Returns a :class:`CycleOutput` when a set-point moved or a goal is due, else None.
         """
         cfg = self.cfg
         if not cfg.search or self.mode == 'idle' or not self.lost:
             self._search = None
-            return None
+            return self._stop_search_turn(now)
         q = self.measured_head()
         if q is None:
             return None
@@ -869,29 +809,55 @@ class GazeController:
             self._search = None
             return None
         if now - quiet_from < cfg.search_delay:
-            return None
+            # A pixel ended the search (it stops a turning base unless it was dropped).
+            return self._stop_search_turn(now)
         eyes = (0.5 * (q[2] + q[4]), 0.5 * (q[3] + q[5]))
-        started = self._search is None
-        if started:
-            vertices = search_pattern(cfg.search_pan_amplitude, cfg.search_tilt_amplitude,
-                                      *self._target_side)
-            self._search = EyeSearch(vertices, cfg.search_speed, cfg.search_dwell, eyes, now)
+        out = CycleOutput()
+        if self._search is None:
+            # A search restarted while the base still turns for the previous one: stop it.
+            out = self._stop_search_turn(now) or out
             neck = self._neck_hold if self._neck_hold is not None else q[:2]
-            self._search_neck = np.array(neck, dtype=float)
-        pan, tilt = self._search.update(now, eyes)
-        head = self.model.clamp(np.array([*self._search_neck, pan, tilt, pan, tilt]))
-        if not started and self.last_head is not None and np.array_equal(head, self.last_head):
-            return None  # resting at a vertex: the command stands
+            self._search = Search(search_config(cfg), neck, eyes, self._target_side, now)
+        heading = None if self.odometry.stamp is None else self.odometry.pose[2]
+        cmd = self._search.update(now, (q[0], q[1], *eyes), heading, self.odometry.twist[1])
+        neck_pan, neck_tilt, pan, tilt = cmd.head
+        head = self.model.clamp(np.array([neck_pan, neck_tilt, pan, tilt, pan, tilt]))
+        yaw = 0.0
+        if cmd.base_heading is not None:
+            yaw = cmd.base_heading - heading
+            out.goal = self._gate((self.odometry.stamp, yaw, 0.0))
+        if (not cmd.started and out.goal is None and self.last_head is not None
+                and np.array_equal(head, self.last_head)):
+            return None  # resting at a point: the command stands
         self.last_head = head
         self._needs_reset = True
-        out = CycleOutput(head=head)
+        out.head = head
         out.desired = dict(zip(HEAD_JOINTS, head))
-        out.desired['base_yaw'] = 0.0
+        out.desired['base_yaw'] = float(yaw)
         out.desired['base_forward'] = 0.0
-        if started:
-            out.warnings.append('searching: no target for '
-                                f'{now - quiet_from:.1f} s, the eyes sweep, head and base hold')
+        if cmd.started:
+            out.warnings.append(self._stage_text(cmd.stage, now - quiet_from))
         return out
+
+    def _stage_text(self, stage, quiet):
+        """What a search stage that starts does (a log line)."""
+        side = 'left' if self._search.side[0] > 0.0 else 'right'
+        what = {'eyes': 'the eyes sweep, head and base hold',
+                'head': 'the neck and the eyes sweep, the base holds',
+                'base': f'the base turns on the spot toward the {side} in '
+                        f'{math.degrees(self.cfg.search_base_step):.0f} deg steps'}[stage]
+        return f'search {stage}: no target for {quiet:.1f} s, {what}'
+
+    def _stop_search_turn(self, now):
+        """A stop goal when the base still turns for a search that is no longer running
+        (disabled, restarted, ended by a pixel that was then dropped), else None. While the
+        target is lost nothing but the search moves the base, so a base this controller moved
+        is turning for the search."""
+        if not self.lost or self.mode == 'idle' or not self._base_moving:
+            return None
+        stamp = self.odometry.stamp if self.odometry.stamp is not None else now
+        return CycleOutput(goal=self._gate((stamp, 0.0, 0.0)),
+                           warnings=['search ended: base stopped'])
 
     # -- status ------------------------------------------------------------------------------
 
@@ -900,13 +866,18 @@ class GazeController:
         return math.inf if self.last_point_stamp is None else now - self.last_point_stamp
 
     def base_status(self, now):
-        """Status values that do not need a target: mode, strategy, level, target age, the
-        joints missing (never heard or not heard for ``max_stamp_age``; "none")."""
+        """Status values that do not need a target: mode, strategy, level (``search:<stage>``
+        while searching), target age, ``target_lost``, ``searching``, ``search_stage`` (eyes,
+        head, base or none), the joints missing (never heard or not heard for
+        ``max_stamp_age``; "none")."""
         missing = self.joints_missing(now)
+        stage = 'none' if self._search is None else self._search.stage
         return {'mode': self.mode, 'strategy': self.strategy_name,
                 'eye_policy': str(self.params.get('eye_policy', 'symmetric')),
-                'level': self.level, 'target_age': self.target_age(now),
+                'level': self.level if self._search is None else f'search:{stage}',
+                'target_age': self.target_age(now),
                 'target_lost': float(self.lost), 'searching': float(self._search is not None),
+                'search_stage': stage,
                 'joints_missing': ', '.join(f'{n} ({why})' for n, why in missing.items())
                 or 'none'}
 

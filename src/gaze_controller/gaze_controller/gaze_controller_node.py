@@ -15,9 +15,11 @@ Thin wrapper around :class:`gaze_controller.controller.GazeController` (topics o
   base_link at the stamp; resent every cycle while the base moves, then one zero goal to stop
   it, nothing while the base is not needed), ``gaze/desired_pose`` (JointState: six head
   joints, ``base_yaw`` rad, ``base_forward`` m) and ``gaze/status`` (DiagnosticArray: mode,
-  acting level, target age, ``target_lost``, ``searching``, errors);
-* while the target is lost the eyes sweep a search pattern (``search*`` parameters) on a
-  ``search_rate`` timer;
+  acting level, target age, ``target_lost``, ``searching``, ``search_stage``, errors; while
+  searching the level is ``search:eyes``, ``search:head`` or ``search:base`` and the message
+  ``<mode>: target lost, searching (search:<stage>)``);
+* while the target is lost the search escalates from the eyes to the head to the base turning
+  on the spot (``search*`` parameters) on a ``search_rate`` timer;
 * services ``gaze_controller/approach`` and ``gaze_controller/stop`` (std_srvs/Trigger) set
   ``mode`` to ``approach`` / ``idle``; ``mode``, ``strategy``, ``eye_policy`` and the
   thresholds can be changed at run time (``ros2 param set``).
@@ -82,9 +84,9 @@ class GazeControllerNode(Node):
         status_rate = self._declare('status_rate', 10.0, 'rate of the target-loss check and '
                                     'of gaze/status while no target arrives', unit='Hz',
                                     min_value=1.0, max_value=100.0, read_only=True)
-        search_rate = self._declare('search_rate', 30.0, "rate of the eyes' search set-points "
-                                    'while the target is lost', unit='Hz', min_value=5.0,
-                                    max_value=200.0, read_only=True)
+        search_rate = self._declare('search_rate', 30.0, "rate of the search's head set-points "
+                                    'and turn steps while the target is lost', unit='Hz',
+                                    min_value=5.0, max_value=200.0, read_only=True)
         specs = list(CONTROLLER_PARAMETERS)
         for name in sorted(strategies):
             specs += list(strategies[name].PARAMETERS)
@@ -307,7 +309,8 @@ class GazeControllerNode(Node):
         st.hardware_id = 'active_vision_head'
         lost = bool(status.get('target_lost', 0.0))
         st.level = DiagnosticStatus.WARN if lost else DiagnosticStatus.OK
-        searching = ', searching' if bool(status.get('searching', 0.0)) else ''
+        searching = (f', searching ({status.get("level")})'
+                     if bool(status.get('searching', 0.0)) else '')
         st.message = (f'{status.get("mode")}: target lost{searching}' if lost and
                       status.get('mode') != 'idle' else
                       f'{status.get("mode")}: level {status.get("level")}')
