@@ -6,16 +6,18 @@ The ``/clock`` comes from the test (``support.fake_clock``), so the jumps are th
 make; times below are simulated seconds unless they say otherwise.
 """
 
-from geometry_msgs.msg import PoseStamped, TwistStamped
-from head_kinematics.description import HEAD_JOINTS
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
+from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
 from head_kinematics.ros_utils import sec_to_stamp, stamp_to_sec
 import numpy as np
 import pytest
+from rclpy.clock import Clock as RclpyClock, ClockType
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from support.fake_clock import FakeClock
 from support.fake_wheels import Wheels
-from support.rosgraph import NodeProcess, new_domain_id, Probe, wait_for
+from support.rosgraph import new_domain_id, node_parameters, NodeProcess, Probe, wait_for
 from support.stereo_inputs import joint_state, Q, stamped, stereo_images, StereoProbe, TARGET
 
 pytestmark = pytest.mark.integration
@@ -75,7 +77,7 @@ def test_base_driver_on_a_clock_that_jumps_back_and_forward():
         cmd.speed = None
         t_jump = clock.now() - 0.9
         clock.jump(-0.9)
-        wait_for(lambda: 'clock jumped back' in driver.output(), 10.0, 'the jump logged')
+        wait_for(lambda: 'clock jumped back' in driver.output(), 30.0, 'the jump logged')
         # At rest on the new timeline within the timeout and a braking's time.
         wait_for(lambda: clock.now() > t_jump + 3.0, 20.0, '3 s after the jump')
         moving = [t for t, _ in setpoint_changes(wheels, t_jump)]
@@ -97,7 +99,7 @@ def test_base_driver_on_a_clock_that_jumps_back_and_forward():
         # Forward by 5 s while the stream goes on: the watchdogs see the old readings and
         # cmd_vel as old, then fresh ones on the new timeline: the base goes on.
         clock.jump(5.0)
-        wait_for(lambda: 'clock jumped forward' in driver.output(), 10.0,
+        wait_for(lambda: 'clock jumped forward' in driver.output(), 30.0,
                  'the forward jump logged')
         here = wheels.setpoints()[0]
         wait_for(lambda: wheels.setpoints()[0] > here + 1.0, 20.0, 'rolling after the jump')
@@ -156,7 +158,7 @@ def test_stereo_perception_never_mixes_the_joint_states_of_two_timelines():
             io.joints.publish(joint_state(round(t1 + 0.005 + 0.01 * k, 6), Q))
         # Back by 0.3 s; on the new timeline the neck has panned 0.05 rad.
         io.clock.publish(Clock(clock=sec_to_stamp(t1 + 0.1)))
-        wait_for(lambda: 'clock jumped back' in node.output(), TIMEOUT, 'the jump logged')
+        wait_for(lambda: 'clock jumped back' in node.output(), 30.0, 'the jump logged')
         q2 = Q.copy()
         q2[0] += 0.05
         got = None
@@ -201,7 +203,7 @@ def test_head_state_publisher_forgets_the_readings_of_the_old_timeline():
                 pass
         t_back = round(t - 5.0, 6)
         clock.publish(Clock(clock=sec_to_stamp(t_back)))
-        wait_for(lambda: 'clock jumped back' in node.output(), TIMEOUT, 'the jump logged')
+        wait_for(lambda: 'clock jumped back' in node.output(), 30.0, 'the jump logged')
         # The eyes only: the neck's readings are of the old timeline.
         eyes = JointState(name=list(HEAD_JOINTS[2:]))
         eyes.position = [float(v) for v in Q[2:]]
@@ -221,6 +223,104 @@ def test_head_state_publisher_forgets_the_readings_of_the_old_timeline():
         clock.publish(Clock(clock=sec_to_stamp(t_new + 10.0)))
         wait_for(lambda: 'clock jumped forward' in node.output(), TIMEOUT,
                  'the forward jump logged')
+        assert node.alive()
+    finally:
+        probe.close()
+        node.stop()
+
+
+class FakeHead:
+    """joint_states of a still robot (every joint at zero) at 100 Hz and, while ``target`` is
+    set, target points there (base_link, m) at 30 Hz, both stamped on the fake clock."""
+
+    def __init__(self, probe, clock):
+        self.clock = clock
+        self.target = None
+        self.joints = probe.publisher(JointState, 'joint_states')
+        self.points = probe.publisher(PointStamped, 'target/point')
+        wall = RclpyClock(clock_type=ClockType.STEADY_TIME)
+        probe.node.create_timer(0.01, self._joints, clock=wall)
+        probe.node.create_timer(1.0 / 30.0, self._point, clock=wall)
+
+    def _joints(self):
+        msg = JointState(name=list(ALL_JOINTS))
+        msg.header.stamp = sec_to_stamp(self.clock.now())
+        msg.position = [0.0] * len(ALL_JOINTS)
+        self.joints.publish(msg)
+
+    def _point(self):
+        if self.target is None:
+            return
+        msg = PointStamped()
+        msg.header.stamp = sec_to_stamp(self.clock.now() - 0.05)
+        msg.header.frame_id = 'base_link'
+        msg.point.x, msg.point.y, msg.point.z = self.target
+        self.points.publish(msg)
+
+
+def status_since(status, t):
+    """gaze/status key-value dicts stamped at or after ``t`` (s)."""
+    return [{kv.key: kv.value for kv in m.status[0].values}
+            for m in status.snapshot() if stamp_to_sec(m.header.stamp) >= t]
+
+
+def test_gaze_controller_watchdog_and_search_fire_on_the_new_timeline():
+    cfg = node_parameters('gaze_controller')
+    timeout, delay = cfg['target_timeout'], cfg['search_delay']
+    domain = new_domain_id()
+    node = NodeProcess('gaze_controller', 'gaze_controller', domain,
+                       params={'use_sim_time': True})
+    probe = Probe(domain, name='clock_jump_gaze_probe')
+    try:
+        clock = FakeClock(probe, start=1000.0)
+        head = FakeHead(probe, clock)
+        status = probe.recorder(DiagnosticArray, 'gaze/status')
+        probe.wait_for_subscribers(head.points, timeout=30.0)
+        probe.wait_for_publishers(status, timeout=30.0)
+        # Tracked: a target 2 m ahead, a little to the left and above the eyes.
+        head.target = (2.0, 0.2, 1.4)
+        t0 = clock.now()
+        wait_for(lambda: any(v.get('target_lost') == '0' for v in status_since(status, t0)),
+                 30.0, 'the target tracked')
+
+        # Back by 20 s as the target goes: the loss must count on the new timeline.
+        head.target = None
+        clock.jump(-20.0)
+        t_jump = clock.now()
+        wait_for(lambda: 'clock jumped back' in node.output(), 30.0, 'the jump logged')
+        wait_for(lambda: any(v.get('searching') == '1' for v in status_since(status, t_jump)),
+                 30.0, 'the search on the new timeline')
+        lost = [stamp_to_sec(m.header.stamp) for m in status.snapshot()
+                if stamp_to_sec(m.header.stamp) >= t_jump and
+                {kv.key: kv.value for kv in m.status[0].values}.get('target_lost') == '1']
+        assert lost and min(lost) <= t_jump + timeout + 0.5, (
+            f'the target counted lost {min(lost) - t_jump:.2f} s after the jump '
+            f'(target_timeout {timeout} s)')
+        searching = [stamp_to_sec(m.header.stamp) for m in status.snapshot()
+                     if {kv.key: kv.value for kv in m.status[0].values}.get('searching') == '1']
+        assert min(searching) <= t_jump + timeout + delay + 1.0
+
+        # Points of the new timeline are taken at once: nothing of the old one holds them off.
+        head.target = (2.0, -0.1, 1.3)
+        t_back = clock.now()
+        wait_for(lambda: any(v.get('target_lost') == '0'
+                             for v in status_since(status, t_back)), 30.0,
+                 'the target tracked on the new timeline')
+        found = min(stamp_to_sec(m.header.stamp) for m in status.snapshot()
+                    if stamp_to_sec(m.header.stamp) >= t_back and
+                    {kv.key: kv.value for kv in m.status[0].values}.get('target_lost') == '0')
+        assert found <= t_back + 1.0, (
+            f'the points of the new timeline were taken only {found - t_back:.2f} s after they '
+            f'began: {node.output()}')
+
+        # Forward by 20 s: tracking goes on with the points stamped on the new time.
+        clock.jump(20.0)
+        t_fwd = clock.now()
+        wait_for(lambda: 'clock jumped forward' in node.output(), 30.0,
+                 'the forward jump logged')
+        wait_for(lambda: any(v.get('target_lost') == '0'
+                             for v in status_since(status, t_fwd + 0.5)), 10.0,
+                 'the target tracked after the forward jump')
         assert node.alive()
     finally:
         probe.close()

@@ -756,6 +756,38 @@ class GazeController:
                            'error_rad': err[2]})
         return out
 
+    def on_clock_jump(self, now, delta):
+        """The node clock jumped by ``delta`` s (negative: back) to ``now`` (s).
+
+        Everything kept by time belongs to the old timeline: the head's and wheels' readings,
+        the odometry, the target's track and the newest stamps that later inputs must exceed
+        (after a jump back they would drop every input until the clock passed them again). They
+        start afresh. The watchdogs are re-armed on the new timeline: a target that was being
+        tracked counts as seen now, so it is lost ``target_timeout`` after the jump unless
+        points come; a search starts its quiet time again. The head holds where it is and a
+        base this controller moved is stopped (its goals were relative to the old timeline's
+        poses); returns that output, or None in ``idle``.
+        """
+        self.joints.clear()
+        self.tracker = JointTracker(ALL_JOINTS)
+        self.odometry.reset()
+        self.predictor.reset()
+        self.last_point_stamp = None
+        self.last_pixel_stamp = {}
+        self._restart_stamp = None
+        self.last_cycle_time = None
+        self._heading_lock = None
+        self._needs_reset = True
+        self._search = None
+        self._started, self.last_input_time = now, None
+        if not self.lost:
+            self.last_point_time = now
+        if self.mode == 'idle':
+            return None
+        out = CycleOutput(status=self.base_status(now))
+        out.goal = self._gate((now, 0.0, 0.0))
+        return out
+
     def check_timeout(self, now):
         """Called periodically: after ``target_timeout`` the base stops and the head holds."""
         if self.lost or self.mode == 'idle':

@@ -39,10 +39,11 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
 from head_kinematics.robot_model import HeadModel
-from head_kinematics.ros_utils import (check_parameter_value, COMMAND_QOS, declare_joint_names,
-                                       declare_parameter, JOINT_STATES_SUB_QOS,
-                                       ParameterValueError, run_node, SENSOR_SUB_QOS,
-                                       sec_to_stamp, stamp_to_sec, ThrottledWarnings)
+from head_kinematics.ros_utils import (check_parameter_value, ClockJumps, COMMAND_QOS,
+                                       declare_joint_names, declare_parameter,
+                                       JOINT_STATES_SUB_QOS, ParameterValueError, run_node,
+                                       SENSOR_SUB_QOS, sec_to_stamp, stamp_to_sec,
+                                       ThrottledWarnings)
 from head_kinematics.transforms import quaternion_xyzw_from_matrix, rot_z
 
 from .controller import CONTROLLER_PARAMETERS, GazeController, MODES
@@ -127,6 +128,10 @@ class GazeControllerNode(Node):
         gap = params['prediction_gap']
         if gap > 0.0:
             self.create_timer(gap / 2.0, self._on_prediction_timer)
+        self._clock_jumps = ClockJumps(
+            self, self._on_clock_jump, 'joint readings, odometry and the target track restart; '
+            'the target watchdog and the search count from now; a base this node moved is '
+            'stopped')
         self.get_logger().info(f'gaze_controller: mode {params["mode"]}, strategy '
                                f'{params["strategy"]}, eye policy {params["eye_policy"]}')
 
@@ -194,6 +199,9 @@ class GazeControllerNode(Node):
 
     def _now(self):
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_clock_jump(self, delta):
+        self._publish(self.core.on_clock_jump(self._now(), delta))
 
     def _warn(self, text):
         self._warnings.warn(text)
