@@ -349,6 +349,9 @@ def test_invalid_trajectories_are_rejected_with_their_reason_and_move_nothing(br
     bad_wheels = [
         ('nonzero_end_velocity', 'is not zero',
          trajectory(WHEEL_JOINTS, before[6:] + 1.0, tfs=0.5, velocities=[1.0, 1.0])),
+        # A set-point at 1e4 rad/s used to leave the servo running at full speed for ever.
+        ('nonzero_end_velocity', 'is not zero',
+         trajectory(WHEEL_JOINTS, before[6:], tfs=0.1, velocities=[1.0e4, 1.0e4])),
         ('non_finite', 'Non-finite', trajectory(WHEEL_JOINTS, [math.nan, 0.0])),
         ('joint_mismatch', "don't match the controller joints",
          trajectory(['left_wheel'], [1.0])),

@@ -51,13 +51,22 @@ def new_domain_id():
     """A ROS_DOMAIN_ID no other test of this run uses.
 
     IDs run from $TEST_DOMAIN_BASE (20) over $TEST_DOMAIN_SPAN (100) values, so that several
-    test runs on one machine can each keep to a range of their own.
+    test runs on one machine can each keep to a range of their own; pytest-xdist workers split
+    the range between them.
     """
     base = int(os.environ.get('TEST_DOMAIN_BASE', '20'))
     span = int(os.environ.get('TEST_DOMAIN_SPAN', '100'))
     if not (span >= 1 and 0 <= base and base + span - 1 <= MAX_DOMAIN_ID):
         raise ValueError(f'TEST_DOMAIN_BASE={base}, TEST_DOMAIN_SPAN={span}: the domain IDs '
                          f'must lie within 0-{MAX_DOMAIN_ID}')
+    # pytest-xdist workers (gw0, gw1, ...) each take a share of the range of their own.
+    worker = os.environ.get('PYTEST_XDIST_WORKER', '')
+    workers = int(os.environ.get('PYTEST_XDIST_WORKER_COUNT', '1'))
+    if worker.startswith('gw') and workers > 1:
+        share = span // workers
+        if share < 1:
+            raise ValueError(f'TEST_DOMAIN_SPAN={span} is too small for {workers} workers')
+        base, span = base + int(worker[2:]) * share, share
     return base + next(_domain_counter) % span
 
 
