@@ -5,10 +5,13 @@
   target's image offsets from the image centres are symmetric, du_l = -du_r and dv_l = -dv_r.
   With one angle fixed, the optical-frame coordinates are linear in (cos, sin) of the other, so
   each condition is a conic on the unit circle, i.e. a quartic in sin(angle). Tilt is solved
-  first with pan 0, then pan with that tilt, alternating until both hold. Roots outside the
-  joint ranges, behind a camera, or spurious (from squaring) are dropped; the remaining root
-  with the smallest residual wins (ties: the one nearest the reference angle). No root in range
-  means the eyes cannot reach the pose: the head must help.
+  first with the pan pointing from the middle of the eye modules at the target, then pan with
+  that tilt, alternating until both hold, each root continued from the previous pass. Roots
+  behind a camera or spurious (from squaring) are dropped; the remaining root with the smallest
+  residual wins (ties: the one nearest the reference angle). The passes search the eyes' whole
+  front hemisphere; the joint ranges apply to the converged pose: a pose outside them means the
+  eyes cannot reach it (the head must help), and the best effort holds the angle that is out
+  at its limit while meeting the other condition.
 * ``verge``: each eye's optical axis through the target (the principal point on the target):
   ``HeadModel.verge_eyes``' closed form, in the paper's frames.
 
@@ -37,6 +40,8 @@ EYE_POLICIES = ('symmetric', 'verge')
 
 _Z_MIN = 1e-3          # m: a target closer to a camera plane than this counts as behind it
 _ACCEPT_PX = 1e-3      # px: a polished root with a larger residual is spurious
+# rad: the alternation's search range (both angles): the eyes' front hemisphere, short of 90 deg
+_FREE_RANGE = 0.5 * math.pi - 1e-6
 
 
 @dataclass
@@ -363,6 +368,12 @@ def symmetric_eye_pose(geom, p_head, pan_range=None, tilt_range=None, max_passes
                        tol_px=1e-7, pan_ref=0.0, tilt_ref=0.0):
     """Paper 002's optimal observation pose for a head-frame target (camera style, m).
 
+    The alternation of A.6 runs on the eyes' whole front hemisphere (angles within
+    ``_FREE_RANGE`` of straight ahead), not on the joint ranges: an intermediate pass sits at
+    the other angle's current value, not at the solution, and may need an angle the solution
+    does not (with the pan still at 0, a target low and to one side needs more tilt than with
+    the pan turned toward it). The joint ranges are checked on the converged pose only.
+
     Parameters
     ----------
     geom : HeadGeometry
@@ -371,7 +382,8 @@ def symmetric_eye_pose(geom, p_head, pan_range=None, tilt_range=None, max_passes
     pan_range, tilt_range : (lo, hi), optional
         Allowed common pan / tilt (paper angles, rad); default the joint ranges.
     max_passes : int
-        Tilt-then-pan refinement passes at most (A.6: six converge on a 25 mm hand-eye rig).
+        Tilt-then-pan refinement passes at most (A.6: six converge on a 25 mm hand-eye rig);
+        a pose not converged by then is finished by Newton steps on both conditions at once.
     tol_px : float
         Stop when both |du_l + du_r| and |dv_l + dv_r| are below this (px).
     pan_ref, tilt_ref : float
@@ -380,31 +392,93 @@ def symmetric_eye_pose(geom, p_head, pan_range=None, tilt_range=None, max_passes
     Returns
     -------
     EyePose
+        ``ok`` False when the pose needs an angle outside its range (``reason`` names the
+        angle) or does not exist; the angles are then the constrained best effort of
+        :func:`_best_effort`.
     """
     pan_lo, pan_hi = pan_range or geom.eye_pan_range
     tilt_lo, tilt_hi = tilt_range or geom.eye_tilt_range
     p_head = (float(p_head[0]), float(p_head[1]), float(p_head[2]))
-    pan, tilt = 0.0, tilt_ref
+    free_lo, free_hi = -_FREE_RANGE, _FREE_RANGE
+    # Start from the direction of the target seen from between the eye modules (the pose
+    # without hand-eye offsets and with a far target): the first tilt pass sits near the
+    # solution's pan instead of at 0, and both first roots are continued from there (the full
+    # root selection only if that fails).
+    ml, mr = geom.module['left'], geom.module['right']
+    guess = _direction_angles([p_head[i] - 0.5 * (ml[i] + mr[i]) for i in range(3)])
+    prev_pan, prev_tilt = (min(free_hi, max(free_lo, a)) for a in guess)
+    pan, tilt = prev_pan, tilt_ref
     res_u = res_v = math.inf
-    forms_v = _condition_forms(geom, p_head, pan, tilt, 'tilt', 1)
-    prev_pan = prev_tilt = None
+    converged = False
+    k = 0
     for k in range(1, max_passes + 1):
-        tilt_sol = _symmetric_angle(forms_v, tilt_lo, tilt_hi, tilt_ref, prev_tilt)
-        if tilt_sol is None:
-            return _best_effort(geom, p_head, 'no tilt root in range', k, pan_range, tilt_range)
-        tilt = tilt_sol[0]
-        pan_sol = _symmetric_angle(_condition_forms(geom, p_head, pan, tilt, 'pan', 0),
-                                   pan_lo, pan_hi, pan_ref, prev_pan)
-        if pan_sol is None:
-            return _best_effort(geom, p_head, 'no pan root in range', k, pan_range, tilt_range)
-        pan, res_u = pan_sol
-        # The tilt condition at the new pan: its residual decides, its forms start the next pass.
         forms_v = _condition_forms(geom, p_head, pan, tilt, 'tilt', 1)
-        res_v = _symmetric_residual(forms_v, tilt)[0]
+        tilt_sol = _symmetric_angle(forms_v, free_lo, free_hi, tilt_ref, prev_tilt)
+        if tilt_sol is None:
+            break
+        tilt = tilt_sol[0]
+        forms_u = _condition_forms(geom, p_head, pan, tilt, 'pan', 0)
+        pan_sol = _symmetric_angle(forms_u, free_lo, free_hi, pan if k == 1 else pan_ref,
+                                   prev_pan)
+        if pan_sol is None:
+            break
+        pan, res_u = pan_sol
+        res_v = _symmetric_residual(_condition_forms(geom, p_head, pan, tilt, 'tilt', 1),
+                                    tilt)[0]
         if abs(res_v) <= tol_px and abs(res_u) <= tol_px:
+            converged = True
             break
         prev_pan, prev_tilt = pan, tilt
+    if not converged and math.isfinite(res_u) and math.isfinite(res_v):
+        pan, tilt, res_u, res_v = _newton_both(geom, p_head, pan, tilt)
+        converged = max(abs(res_u), abs(res_v)) <= _ACCEPT_PX
+    if not converged:
+        return _best_effort(geom, p_head, 'no symmetric pose in front of both cameras', k,
+                            pan_range, tilt_range)
+    outside = []
+    if not tilt_lo - 1e-12 <= tilt <= tilt_hi + 1e-12:
+        outside.append(f'tilt {tilt:.4f} rad outside [{tilt_lo:.4f}, {tilt_hi:.4f}]')
+    if not pan_lo - 1e-12 <= pan <= pan_hi + 1e-12:
+        outside.append(f'pan {pan:.4f} rad outside [{pan_lo:.4f}, {pan_hi:.4f}]')
+    if outside:
+        return _best_effort(geom, p_head, 'no root in range: ' + '; '.join(outside), k,
+                            pan_range, tilt_range, pan, tilt)
+    pan = min(pan_hi, max(pan_lo, pan))
+    tilt = min(tilt_hi, max(tilt_lo, tilt))
     return EyePose(pan, tilt, pan, tilt, True, res_u, res_v, k)
+
+
+def _symmetric_offsets(geom, p_head, pan, tilt):
+    """(du_l + du_r, dv_l + dv_r) (px) with both eyes at (pan, tilt); NaN behind a camera."""
+    (dul, dvl), (dur, dvr) = geom.offsets(p_head, pan, tilt, pan, tilt)
+    return dul + dur, dvl + dvr
+
+
+def _newton_both(geom, p_head, pan, tilt, steps=8, h=1e-7):
+    """Newton steps (finite-difference Jacobian) on both symmetric conditions at once.
+
+    Returns (pan, tilt, residual_u, residual_v) (rad, px): the last iterate. Used when the
+    alternation did not converge in its passes (strongly coupled angles).
+    """
+    gu, gv = _symmetric_offsets(geom, p_head, pan, tilt)
+    for _ in range(steps):
+        if not (math.isfinite(gu) and math.isfinite(gv)):
+            break
+        if max(abs(gu), abs(gv)) <= 1e-10:
+            break
+        up, vp = _symmetric_offsets(geom, p_head, pan + h, tilt)
+        ut, vt = _symmetric_offsets(geom, p_head, pan, tilt + h)
+        a, b = (up - gu) / h, (ut - gu) / h
+        c, d = (vp - gv) / h, (vt - gv) / h
+        det = a * d - b * c
+        if not math.isfinite(det) or det == 0.0:
+            break
+        pan -= (d * gu - b * gv) / det
+        tilt -= (a * gv - c * gu) / det
+        if abs(pan) >= _FREE_RANGE or abs(tilt) >= _FREE_RANGE:
+            break
+        gu, gv = _symmetric_offsets(geom, p_head, pan, tilt)
+    return pan, tilt, gu, gv
 
 
 def _direction_angles(p):
@@ -412,15 +486,35 @@ def _direction_angles(p):
     return math.atan2(p[0], p[2]), math.atan2(p[1], math.hypot(p[0], p[2]))
 
 
-def _best_effort(geom, p_head, reason, passes, pan_range, tilt_range):
-    """Clamped direction from the middle of the eye modules: used when no root exists."""
+def _best_effort(geom, p_head, reason, passes, pan_range, tilt_range, pan=None, tilt=None):
+    """The pose nearest to the conditions inside the ranges: used when no root is in range.
+
+    With the unconstrained solution (``pan``, ``tilt``) known, each angle outside its range is
+    held at its limit and the other one solved for its own condition within its range (one
+    angle at a limit leaves the other condition solvable); without it, the clamped direction
+    from the middle of the eye modules.
+    """
     pan_lo, pan_hi = pan_range or geom.eye_pan_range
     tilt_lo, tilt_hi = tilt_range or geom.eye_tilt_range
-    ml, mr = geom.module['left'], geom.module['right']
-    mid = [0.5 * (ml[i] + mr[i]) for i in range(3)]
-    pan, tilt = _direction_angles([p_head[i] - mid[i] for i in range(3)])
-    pan = min(pan_hi, max(pan_lo, pan))
-    tilt = min(tilt_hi, max(tilt_lo, tilt))
+    if pan is None or tilt is None:
+        ml, mr = geom.module['left'], geom.module['right']
+        mid = [0.5 * (ml[i] + mr[i]) for i in range(3)]
+        pan, tilt = _direction_angles([p_head[i] - mid[i] for i in range(3)])
+        pan = min(pan_hi, max(pan_lo, pan))
+        tilt = min(tilt_hi, max(tilt_lo, tilt))
+    else:
+        tilt_out = not tilt_lo <= tilt <= tilt_hi
+        pan_out = not pan_lo <= pan <= pan_hi
+        pan = min(pan_hi, max(pan_lo, pan))
+        tilt = min(tilt_hi, max(tilt_lo, tilt))
+        if tilt_out and not pan_out:
+            sol = _solve_symmetric_angle(_condition_forms(geom, p_head, pan, tilt, 'pan', 0),
+                                         pan_lo, pan_hi, pan)
+            pan = sol[0] if sol is not None else pan
+        elif pan_out and not tilt_out:
+            sol = _solve_symmetric_angle(_condition_forms(geom, p_head, pan, tilt, 'tilt', 1),
+                                         tilt_lo, tilt_hi, tilt)
+            tilt = sol[0] if sol is not None else tilt
     (dul, dvl), (dur, dvr) = geom.offsets(p_head, pan, tilt, pan, tilt)
     return EyePose(pan, tilt, pan, tilt, False, dul + dur, dvl + dvr, passes, reason)
 

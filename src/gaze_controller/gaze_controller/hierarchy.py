@@ -5,7 +5,14 @@ For each target the eyes alone act while they can hold the target in their desir
 triggers. Otherwise the head turns just enough that the limiting eye sits at its working limit
 (closed form A.4: A cos D + B sin D = C); beyond the head's range the base rotates by the
 excess (A.5). Tilt works the same way with no base compensation. In-situ tracking never
-translates the base. ``approach`` mode turns base and head to face the target, then drives
+translates the base.
+
+Two cases the closed forms leave open. A target so near that the eyes' vergence alone exceeds
+twice the working limit has no head pan that puts both eyes inside it: the head faces the target
+instead (both eyes at the half-vergence). And at a neck limit the eyes may still fall short (a
+near, low target at the neck's tilt limit needs less eye tilt from some head pans than from
+others): the head then turns toward facing the target until the eyes reach it, and the base does
+not turn for that. ``approach`` mode turns base and head to face the target, then drives
 straight and stops ``approach_distance`` short of it (A.7).
 
 Hysteresis: a level, once engaged (the trigger fired), keeps following the target with the
@@ -48,6 +55,10 @@ __all__ = [
 _DEG = math.pi / 180.0
 # Longest cycle (s) integrated at once: a stalled cycle must not make the base reference leap.
 _MAX_DT = 0.2
+# Resolution (rad) of the search for a head pan at which the eyes reach a target, and how far
+# (rad) the head goes past the first such pan.
+_PAN_SEARCH_TOL = 0.25 * _DEG
+_PAN_SEARCH_MARGIN = 2.0 * _DEG
 
 
 def _wrap(a):
@@ -115,6 +126,17 @@ def solve_a_cos_b_sin(A, B, C):
         delta = math.acos(ratio)
         roots = [base + delta, base - delta]
     return [(_wrap(d), abs(A * math.cos(d) + B * math.sin(d) - C)) for d in roots]
+
+
+def _in_front_after_pan(p_robot, head_pan):
+    """True if a robot-frame target lies ahead of the head turned to ``head_pan`` (rad).
+
+    Ahead in the horizontal plane: +Z of the neck-pan frame, before any tilt. A head pan from
+    A.4 whose head sees the target only through a steep tilt, with the target behind its
+    vertical plane, is the mirror root of the closed form (the head turned the wrong way
+    round), not a turn toward the target.
+    """
+    return math.sin(head_pan) * p_robot[0] + math.cos(head_pan) * p_robot[2] > 0.0
 
 
 def pan_limit_residual(p_robot, head_pan, head_tilt, module, tan_limit):
@@ -318,6 +340,46 @@ class HierarchyStrategy(GazeStrategy):
                             tilt_ref=self._eye_ref[1])
         return eye_pose('verge', self.geom, p_head, head_pan=head_pan, head_tilt=head_tilt)
 
+    def _reachable_pan(self, p_robot, hp_cmd, ht_cmd, ok_at_cmd=None):
+        """A head pan (paper, rad) within the range at which the eyes reach the target.
+
+        For a head tilt ``ht_cmd``. Facing the target gives the eyes the most room (they share
+        the vergence evenly, neither looks across the head), and the pans at which they reach
+        it form one interval around the face pan. Returns None when the eyes reach the target
+        at ``hp_cmd`` already (``ok_at_cmd``: whether they do, if known) or not even at the
+        face pan; else the previous head pan if they reach it there (no motion), else the
+        first reaching pan from ``hp_cmd`` toward the face pan (bisection to
+        ``_PAN_SEARCH_TOL``) moved ``_PAN_SEARCH_MARGIN`` further, never past the face pan.
+        """
+        lim = self.cfg.head_pan_max
+
+        def reaches(a):
+            p_head = self.geom.head_from_robot(p_robot, a, ht_cmd)
+            return self._eyes(p_head, a, ht_cmd).ok
+
+        if ok_at_cmd if ok_at_cmd is not None else reaches(hp_cmd):
+            return None
+        face = self._face_pan(p_robot, ht_cmd)
+        if face is None:
+            return None
+        face = max(-lim, min(lim, face))
+        previous = self._head[0]
+        if previous != hp_cmd and abs(previous) <= lim and reaches(previous):
+            return previous
+        if face == hp_cmd or not reaches(face):
+            return None
+        lo, hi = hp_cmd, face  # the eyes fall short at lo and reach at hi
+        while abs(hi - lo) > _PAN_SEARCH_TOL:
+            mid = 0.5 * (lo + hi)
+            if reaches(mid):
+                hi = mid
+            else:
+                lo = mid
+        # Some way inside the interval (toward the face pan, where the eyes reach too): at
+        # its edge the next cycle's small changes would start the search again.
+        step = min(_PAN_SEARCH_MARGIN, abs(face - hi))
+        return hi + math.copysign(step, face - hi)
+
     def _limiting_module(self, side):
         """The eye module farther from the target's side (side +1: right, -1: left)."""
         ml, mr = self.geom.module['left'], self.geom.module['right']
@@ -329,8 +391,17 @@ class HierarchyStrategy(GazeStrategy):
         """A.4 head pan (paper, rad) toward ``side``, or None if no root turns that way.
 
         With ``toward_only`` False the root may also turn away (the signed excess the base
-        follows once it turns).
+        follows once it turns). A target so near that the two eye modules see it more than
+        twice the working limit apart (their half-vergence exceeds it) has no head pan that
+        puts both eyes inside the working limit: turning the limiting eye to the limit would
+        push the other one past the opposite limit, and the side would flip back and forth.
+        The head then faces the target (its pan angle from the middle of the modules is 0,
+        both eyes at the half-vergence), whichever way that turns.
         """
+        face = self._face_pan(p_robot, head_tilt)
+        if face is not None and self._half_vergence(p_robot, face, head_tilt) >= \
+                self.cfg.eye_pan_limit:
+            return face
         module = self._limiting_module(side)
         tan_limit = side * math.tan(self.cfg.eye_pan_limit)
         best = None
@@ -338,12 +409,39 @@ class HierarchyStrategy(GazeStrategy):
             if toward_only and (a - head_pan) * side <= 0.0:
                 continue
             h = HeadGeometry.head_from_robot(p_robot, a, head_tilt)
-            if h[2] - module[2] <= 0.0:
-                continue  # the eye would look away from the target
+            if h[2] - module[2] <= 0.0 or not _in_front_after_pan(p_robot, a):
+                continue  # the eye, or the head, would look away from the target
             key = (res, abs(a - head_pan))
             if best is None or key < best[0]:
                 best = (key, a)
         return None if best is None else best[1]
+
+    def _module_middle(self):
+        ml, mr = self.geom.module['left'], self.geom.module['right']
+        return tuple(0.5 * (ml[i] + mr[i]) for i in range(3))
+
+    def _face_pan(self, p_robot, head_tilt):
+        """Head pan (paper, rad) that puts the target straight ahead of the modules' middle.
+
+        The A.4 closed form with a zero limit for the middle point; None when the target lies
+        behind it at every pan.
+        """
+        mid = self._module_middle()
+        best = None
+        for a, res in head_pan_for_eye_limit(p_robot, head_tilt, mid, 0.0):
+            h = HeadGeometry.head_from_robot(p_robot, a, head_tilt)
+            if res > 1e-9 or h[2] - mid[2] <= 0.0 or not _in_front_after_pan(p_robot, a):
+                continue
+            if best is None or abs(a) < abs(best):
+                best = a
+        return best
+
+    def _half_vergence(self, p_robot, head_pan, head_tilt):
+        """Half the difference (rad) of the pan angles at which the two modules see the target."""
+        h = HeadGeometry.head_from_robot(p_robot, head_pan, head_tilt)
+        angles = [math.atan2(h[0] - m[0], h[2] - m[2])
+                  for m in (self.geom.module['left'], self.geom.module['right'])]
+        return 0.5 * abs(angles[0] - angles[1])
 
     def _tilt_toward(self, p_robot, head_pan, head_tilt, side):
         """A.5 head tilt (paper, rad) toward ``side`` (+1 down, -1 up), or None."""
@@ -500,16 +598,26 @@ class HierarchyStrategy(GazeStrategy):
         eye = self._eyes(p_head, hp, ht)
         hp_new = self._update_pan(p_robot, hp, ht, p_head, gamma_p, eye)
         ht_new = self._update_tilt(p_robot, hp_new, ht, p_head, gamma_t, eye)
-        if self._pan_active and ht_new != ht:
-            # The head pan's closed form depends on the tilt: redo it with the new tilt.
-            side = 1.0 if p_head[0] > 0.0 else -1.0
-            a = self._pan_toward(p_robot, hp, ht_new, side)
-            hp_new = a if a is not None else hp_new
-
         pan_lim, tilt_lim = cfg.head_pan_max, cfg.head_tilt_max
-        hp_cmd = max(-pan_lim, min(pan_lim, hp_new))
         ht_cmd = max(-tilt_lim, min(tilt_lim, ht_new))
+        if self._pan_active and ht_cmd != ht:
+            # The head pan's closed form depends on the tilt: redo it with the tilt the head
+            # will hold (clamped: a pan solved for a tilt beyond the neck's range is wrong). No
+            # turn toward the target at that tilt: the eyes manage from the present pan.
+            side = 1.0 if p_head[0] > 0.0 else -1.0
+            a = self._pan_toward(p_robot, hp, ht_cmd, side)
+            hp_new = a if a is not None else hp
+
+        hp_cmd = max(-pan_lim, min(pan_lim, hp_new))
         excess = hp_new - hp_cmd
+        if not self._base_active and (not eye.ok or abs(hp_cmd) >= pan_lim
+                                      or abs(ht_cmd) >= tilt_lim):
+            # At a neck limit the closed forms have no more to give; the eyes may still fall
+            # short there although another head pan lets them reach (a near, low target).
+            reach = self._reachable_pan(p_robot, hp_cmd, ht_cmd,
+                                        eye.ok if (hp_cmd, ht_cmd) == (hp, ht) else None)
+            if reach is not None:
+                hp_cmd, excess = reach, 0.0
         base_yaw = 0.0
         if mode != 'track':
             self._base_active = False
