@@ -286,7 +286,9 @@ class BaseDriverNode(Node):
             if level == 'warn':
                 self._warn(text)
             else:
-                self.get_logger().info(text)
+                # Throttled too: "joint_states fresh again" comes as often as the stale
+                # warning when the readings flap.
+                self._warnings.info(text, period=1.0)
         msg = JointTrajectory()
         msg.header.stamp = tick.to_msg()
         msg.joint_names = list(self.joint_names[6:])   # the robot's names of the wheels

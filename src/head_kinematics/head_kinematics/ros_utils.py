@@ -375,6 +375,16 @@ class ThrottledWarnings:
 
     def warn(self, text, kind=None, period=None):
         """Log ``text`` as a warning unless its kind was logged less than ``period`` s ago."""
+        if self._due(text, kind, period):
+            self._logger.warning(text)
+
+    def info(self, text, kind=None, period=None):
+        """As :meth:`warn`, at info level (the news that a problem went away, which comes as
+        often as the problem when it flaps)."""
+        if self._due(text, kind, period):
+            self._logger.info(text)
+
+    def _due(self, text, kind, period):
         kind = self._kind_of(text) if kind is None else kind
         if kind not in self._last and len(self._last) >= self._max_kinds:
             kind = self.OVERFLOW
@@ -382,7 +392,8 @@ class ThrottledWarnings:
         now = time.monotonic()
         if now - self._last.get(kind, -math.inf) >= period:
             self._last[kind] = now
-            self._logger.warning(text)
+            return True
+        return False
 
 
 #: s: the node's clock moving on by more than this at once counts as a jump forward (a bag
