@@ -6,6 +6,8 @@ The ``/clock`` comes from the test (``support.fake_clock``), so the jumps are th
 make; times below are simulated seconds unless they say otherwise.
 """
 
+import time
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped, TwistStamped
 from head_kinematics.description import ALL_JOINTS, HEAD_JOINTS
@@ -258,10 +260,21 @@ class FakeHead:
         self.points.publish(msg)
 
 
-def status_since(status, t):
-    """gaze/status key-value dicts stamped at or after ``t`` (s)."""
+def status_since(status, t, received=None):
+    """gaze/status key-value dicts stamped at or after ``t`` (s) and, with ``received`` (a
+    monotonic time), received after it: after a jump back the old timeline's last messages are
+    stamped later than the new one's first."""
     return [{kv.key: kv.value for kv in m.status[0].values}
-            for m in status.snapshot() if stamp_to_sec(m.header.stamp) >= t]
+            for m, r in zip(status.snapshot(), list(status.times))
+            if stamp_to_sec(m.header.stamp) >= t and (received is None or r >= received)]
+
+
+def stamps_where(status, key, value, received):
+    """Stamps (s) of the gaze/status messages received after ``received`` (monotonic s) whose
+    ``key`` is ``value``."""
+    return [stamp_to_sec(m.header.stamp)
+            for m, r in zip(status.snapshot(), list(status.times))
+            if r >= received and {kv.key: kv.value for kv in m.status[0].values}.get(key) == value]
 
 
 def test_gaze_controller_watchdog_and_search_fire_on_the_new_timeline():
@@ -285,30 +298,30 @@ def test_gaze_controller_watchdog_and_search_fire_on_the_new_timeline():
 
         # Back by 20 s as the target goes: the loss must count on the new timeline.
         head.target = None
+        jumped = time.monotonic()
         clock.jump(-20.0)
         t_jump = clock.now()
         wait_for(lambda: 'clock jumped back' in node.output(), 30.0, 'the jump logged')
-        wait_for(lambda: any(v.get('searching') == '1' for v in status_since(status, t_jump)),
-                 30.0, 'the search on the new timeline')
-        lost = [stamp_to_sec(m.header.stamp) for m in status.snapshot()
-                if stamp_to_sec(m.header.stamp) >= t_jump and
-                {kv.key: kv.value for kv in m.status[0].values}.get('target_lost') == '1']
-        assert lost and min(lost) <= t_jump + timeout + 0.5, (
+        wait_for(lambda: any(v.get('searching') == '1'
+                             for v in status_since(status, t_jump, jumped)), 30.0,
+                 'the search on the new timeline')
+        lost = [t for t in stamps_where(status, 'target_lost', '1', jumped) if t < t_jump + 5.0]
+        assert lost, 'the target was not counted lost within 5 s of the jump'
+        assert min(lost) <= t_jump + timeout + 0.5, (
             f'the target counted lost {min(lost) - t_jump:.2f} s after the jump '
             f'(target_timeout {timeout} s)')
-        searching = [stamp_to_sec(m.header.stamp) for m in status.snapshot()
-                     if {kv.key: kv.value for kv in m.status[0].values}.get('searching') == '1']
-        assert min(searching) <= t_jump + timeout + delay + 1.0
+        searching = [t for t in stamps_where(status, 'searching', '1', jumped)
+                     if t < t_jump + 5.0]
+        assert searching and min(searching) <= t_jump + timeout + delay + 1.0
 
         # Points of the new timeline are taken at once: nothing of the old one holds them off.
         head.target = (2.0, -0.1, 1.3)
+        resumed = time.monotonic()
         t_back = clock.now()
         wait_for(lambda: any(v.get('target_lost') == '0'
-                             for v in status_since(status, t_back)), 30.0,
+                             for v in status_since(status, t_back, resumed)), 30.0,
                  'the target tracked on the new timeline')
-        found = min(stamp_to_sec(m.header.stamp) for m in status.snapshot()
-                    if stamp_to_sec(m.header.stamp) >= t_back and
-                    {kv.key: kv.value for kv in m.status[0].values}.get('target_lost') == '0')
+        found = min(t for t in stamps_where(status, 'target_lost', '0', resumed) if t >= t_back)
         assert found <= t_back + 1.0, (
             f'the points of the new timeline were taken only {found - t_back:.2f} s after they '
             f'began: {node.output()}')
