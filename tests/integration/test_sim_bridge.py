@@ -65,7 +65,7 @@ class Bridge:
 
     def unsubscribe_images(self):
         for rec in (*self.images.values(), *self.infos.values()):
-            self.probe.node.destroy_subscription(rec.subscription)
+            self.probe.destroy_subscription(rec.subscription)
 
     def close(self):
         self.probe.close()

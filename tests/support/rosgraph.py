@@ -203,7 +203,8 @@ class Probe:
     def _spin(self):
         while self.context.ok():
             try:
-                self.executor.spin_once(timeout_sec=0.05)
+                with self._lock:
+                    self.executor.spin_once(timeout_sec=0.05)
             except Exception:  # context shut down while spinning
                 if not self.context.ok():
                     return
@@ -215,6 +216,13 @@ class Probe:
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
         self._thread.join(timeout=2.0)
+
+    def destroy_subscription(self, subscription):
+        """Destroy one of the probe's subscriptions between two turns of its spin thread: done
+        while the executor waits on it, the thread dies of the stale handle, and every later
+        service call and recording of the probe silently times out."""
+        with self._lock:
+            self.node.destroy_subscription(subscription)
 
     # -- endpoints ---------------------------------------------------------------------------
 
