@@ -158,9 +158,18 @@ def test_stereo_perception_never_mixes_the_joint_states_of_two_timelines():
         io.clock.publish(Clock(clock=sec_to_stamp(t1 + 0.4)))
         for k in range(41):
             io.joints.publish(joint_state(round(t1 + 0.005 + 0.01 * k, 6), Q))
-        # Back by 0.3 s; on the new timeline the neck has panned 0.05 rad.
-        io.clock.publish(Clock(clock=sec_to_stamp(t1 + 0.1)))
-        wait_for(lambda: 'clock jumped back' in node.output(), 30.0, 'the jump logged')
+        # Back by 0.3 s; on the new timeline the neck has panned 0.05 rad. The node's /clock
+        # subscription keeps the newest message only: the pair is sent until the jump is seen.
+        for _ in range(20):
+            io.clock.publish(Clock(clock=sec_to_stamp(t1 + 0.4)))
+            wait_for(lambda: True, 0.2)
+            io.clock.publish(Clock(clock=sec_to_stamp(t1 + 0.1)))
+            try:
+                wait_for(lambda: 'clock jumped back' in node.output(), 1.5, 'the jump logged')
+                break
+            except TimeoutError:
+                continue
+        assert 'clock jumped back' in node.output(), node.output()
         q2 = Q.copy()
         q2[0] += 0.05
         got = None
