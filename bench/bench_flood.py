@@ -190,7 +190,7 @@ def run(nodes=None, duration=DURATION, executor=None, raw=False):
     return {'worst': worst,
             'targets': {'get_parameters_ms': TARGET_MS, 'recovery_s': TARGET_MS / 1e3,
                         'rss_growth_mb': GROWTH_MB, 'log_lines_per_kind_per_s': 1},
-            'executor': executor or os.environ.get('ACTIVE_VISION_EXECUTOR') or 'events',
+            'executor': executor or os.environ.get('ACTIVE_VISION_EXECUTOR') or 'single',
             'publisher': 'bytes' if raw else 'message objects', 'duration_s': duration,
             'load_average_1min_before': load0, 'load_average_1min_after': os.getloadavg()[0],
             'floods': {f'{r["node"]}:{r["topic"]}': r for r in rows}}

@@ -129,14 +129,22 @@ def test_held_wheels_are_reported_and_do_not_leap_when_let_go(rig):
     print(f'held {t_free - t_hold:.1f} s at {held:.3f} m; after release: peak wheel '
           f'acceleration {accel:.1f} rad/s^2 (limit {BASE.wheel_max_acceleration:g}), went '
           f'{went:.3f} m of 1.5 m')
-    assert accel <= 1.1 * BASE.wheel_max_acceleration
-    assert went == pytest.approx(1.5, abs=0.02)
+    log = rig.driver.output()
+    assert accel <= 1.1 * BASE.wheel_max_acceleration, log
+    assert went == pytest.approx(1.5, abs=0.02), log
 
 
 def test_a_killed_driver_leaves_the_base_at_rest_within_a_second(rig):
-    rig.drive(1.0, 2.5)
-    t, _, speed = rig.track(rig.now() - 0.3)
-    assert np.all(speed > 0.95), speed.min()       # it does drive at 1 m/s
+    # Streamed until the base has driven at 1 m/s for 0.3 s (a late cmd_vel of this process,
+    # when the machine is loaded, lets the base brake for a while), then killed mid-stream.
+    rig.drive(1.0, 2.0)
+    deadline = time.monotonic() + 60.0
+    while True:
+        rig.drive(1.0, 0.1)
+        t, _, speed = rig.track(rig.now() - 0.3)
+        if t.size > 5 and np.all(speed > 0.95):
+            break
+        assert time.monotonic() < deadline, f'never at 1 m/s for 0.3 s: {speed.min():.3f} m/s'
     rig.driver.kill()
     t_kill = rig.now()      # the probe hears sim time a little late: this errs late
     rig.wait_sim(2.5)

@@ -28,7 +28,8 @@ from rcl_interfaces.srv import GetParameters
 from support.flood_cases import CASES, CaseRig
 from support.rosgraph import new_domain_id, wait_for
 
-pytestmark = pytest.mark.integration
+# The flooder takes a core and the node the other: beside this, other tests would starve.
+pytestmark = [pytest.mark.integration, pytest.mark.exclusive]
 
 DURATION = 5.0           # s of flood
 AFTER = 1.5              # s watched after it

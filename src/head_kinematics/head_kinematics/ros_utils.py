@@ -466,13 +466,17 @@ EXECUTOR_ENV_VAR = 'ACTIVE_VISION_EXECUTOR'
 def make_executor(kind=None):
     """The executor the suite's nodes spin in (after ``rclpy.init``).
 
-    ``events``: rclpy's EventsExecutor (``rclpy.experimental``), which dispatches from C++
-    instead of rebuilding a wait set in Python every cycle; it halves base_driver's CPU at
-    120 Hz joint states. ``single``: the SingleThreadedExecutor that ``rclpy.spin`` uses, also
-    taken when this rclpy has no EventsExecutor. ``kind`` defaults to
-    ``$ACTIVE_VISION_EXECUTOR``, else ``events``; ``ValueError`` for anything else.
+    ``single`` (the default): the SingleThreadedExecutor that ``rclpy.spin`` uses. It takes
+    one message per subscription and wait, so a flood is bounded by the subscriptions' QoS
+    depth: measured under a 20 kHz ``joint_states`` flood, gaze_controller answered
+    ``get_parameters`` within 110 ms and its memory stayed flat. ``events``: rclpy's
+    EventsExecutor (``rclpy.experimental``), which dispatches from C++ and halves
+    base_driver's CPU at 120 Hz joint states, but queues every event it is told of: under the
+    same flood it fell seconds behind (get_parameters in up to 4 s) and grew by 20 MB and
+    more. Where this rclpy has no EventsExecutor, ``single`` is used. ``kind`` defaults to
+    ``$ACTIVE_VISION_EXECUTOR``, else ``single``; ``ValueError`` for anything else.
     """
-    kind = kind or os.environ.get(EXECUTOR_ENV_VAR) or 'events'
+    kind = kind or os.environ.get(EXECUTOR_ENV_VAR) or 'single'
     if kind not in ('events', 'single'):
         raise ValueError(f'{EXECUTOR_ENV_VAR}={kind!r}: expected events or single')
     if kind == 'events':
