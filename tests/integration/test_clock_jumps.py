@@ -154,10 +154,23 @@ def test_stereo_perception_never_mixes_the_joint_states_of_two_timelines():
         else:
             raise AssertionError(f'no target/point on the first timeline: {node.output()}')
         t1 = t
-        # Readings of the old timeline 5 ms off every 10 ms for the next 0.4 s, the head at Q.
-        io.clock.publish(Clock(clock=sec_to_stamp(t1 + 0.4)))
-        for k in range(41):
-            io.joints.publish(joint_state(round(t1 + 0.005 + 0.01 * k, 6), Q))
+        # Readings of the old timeline 5 ms off every 10 ms for the next 0.4 s, the head at Q,
+        # all in the node's buffer before the jump: a pair at t1 + 0.4 waits for the last of
+        # them. The node's executor takes a message per topic in turn, so it may take readings
+        # before the /clock sent ahead of them and refuse them as future: they are sent again
+        # (the ones it has are older than its newest then, and dropped) until the point comes.
+        t_last = round(t1 + 0.4, 6)
+        for _ in range(10):
+            io.clock.publish(Clock(clock=sec_to_stamp(t_last)))
+            for k in range(41):
+                io.joints.publish(joint_state(round(t1 + 0.005 + 0.01 * k, 6), Q))
+            io.publish_images(stereo_images(t_last, Q))
+            try:
+                wait_for(lambda: stamped(io.point, t_last), 1.5, "the old timeline's last point")
+                break
+            except TimeoutError:
+                continue
+        assert stamped(io.point, t_last), node.output()
         # Back by 0.3 s; on the new timeline the neck has panned 0.05 rad. The node's /clock
         # subscription keeps the newest message only: the pair is sent until the jump is seen.
         for _ in range(20):
