@@ -300,15 +300,15 @@ def test_goal_resent_every_cycle_is_not_counted_twice(rig):
     assert math.degrees(abs(math.remainder(yaw_of(end.pose) - spot_heading, 2 * math.pi))) < 1.0
 
 
-def test_goal_stream_of_a_moving_heading_turns_the_robot_steadily(rig):
-    # In-situ tracking: the heading to hold moves at 10 deg/s; the controller resends the turn
-    # toward it at 30 Hz, relative to the pose it saw 50 ms before.
-    rate = math.radians(10.0)
+def _stream_moving_heading(rig, rate, seconds):
+    """Resend the turn toward a heading moving at ``rate`` (rad/s) at 30 Hz for ``seconds`` of
+    simulated time, each relative to the pose seen 50 ms before; (t0, heading0, times sent,
+    t_end, pose at rest after)."""
     start = rig.wait_still()
     t0 = stamp_to_sec(start.header.stamp)
     heading0 = yaw_of(start.pose) + math.radians(5.0)
     sent = []
-    while rig.now() < t0 + 3.0:
+    while rig.now() < t0 + seconds:
         seen = rig.seen(0.05)
         stamp = stamp_to_sec(seen.header.stamp)
         rig.goal(math.remainder(heading0 + rate * (stamp - t0) - yaw_of(seen.pose),
@@ -316,7 +316,24 @@ def test_goal_stream_of_a_moving_heading_turns_the_robot_steadily(rig):
         sent.append(rig.now())
         time.sleep(1.0 / 30.0)
     t_end = rig.now()
-    end = rig.wait_still()
+    return t0, heading0, sent, t_end, rig.wait_still()
+
+
+def test_goal_stream_of_a_moving_heading_turns_the_robot_steadily(rig):
+    # In-situ tracking: the heading to hold moves at 10 deg/s; the controller resends the turn
+    # toward it at 30 Hz, relative to the pose it saw 50 ms before. This process stands in for
+    # the controller: when the machine held it up for most of goal_stream_timeout (the driver
+    # would rightly brake), the stream is not the one meant and is run again.
+    rate = math.radians(10.0)
+    for _ in range(3):
+        t0, heading0, sent, t_end, end = _stream_moving_heading(rig, rate, 3.0)
+        gap = np.diff(sent).max()
+        print(f'longest gap between goals {gap:.3f} s (sim)')
+        if gap < 0.6 * STREAM_TIMEOUT:
+            break
+    else:
+        raise AssertionError(f'this process never streamed the goals without a gap of '
+                             f'{0.6 * STREAM_TIMEOUT:.2f} s or more (sim time)')
     poses = [m for m in rig.truth.snapshot()[-2000:]
              if t0 + 1.5 <= stamp_to_sec(m.header.stamp) <= t_end - 0.1]
     t = np.array([stamp_to_sec(m.header.stamp) for m in poses])
@@ -326,7 +343,6 @@ def test_goal_stream_of_a_moving_heading_turns_the_robot_steadily(rig):
     w = (yaw[k:] - yaw[:-k]) / (t[k:] - t[:-k])
     print(f'yaw rate {math.degrees(w.mean()):.2f} deg/s, from {math.degrees(w.min()):.2f} to '
           f'{math.degrees(w.max()):.2f} deg/s')
-    print(f'longest gap between goals {np.diff(sent).max():.3f} s (sim)')
     assert abs(w.mean() - rate) < math.radians(1.0)
     assert np.all(np.abs(w - rate) < 0.5 * rate)
     lag = heading0 + rate * (t - t0) - yaw
