@@ -55,7 +55,7 @@
     search_head_tilt_amplitude: 0.5235987755982988   # [rad] T: 30 deg (neck tilt range)
     search_head_speed: 0.7           # [rad/s] 40 deg/s neck set-point speed (neck max 43 deg/s)
     search_base_step: 2.967          # [rad] 170 deg per step: 170, 170, 20 deg a full turn
-    # Strategy hierarchy (paper 002, gaze_math.md A). Each working limit must not exceed its
+    # Strategy hierarchy (paper 002, docs/gaze_math.md A). Each working limit must not exceed its
     # trigger (refused at start-up and at run time: the head would turn away from the target).
     hierarchy:
       gamma_p_max: 0.5235987755982988          # [rad] 30 deg head-to-target pan trigger
@@ -78,7 +78,7 @@
       approach_stop_tolerance: 0.01            # [m]
       approach_max_forward: 2.0                # [m] per goal; a farther target: goals renewed
       eye_head_lead: 0.05                      # [s] eyes solved for the neck this far ahead
-    # Strategy virtual_mechanism (paper 001, gaze_math.md B): both eyes' virtual links on the
+    # Strategy virtual_mechanism (paper 001, docs/gaze_math.md B): both eyes' virtual links on the
     # target, weighted pseudo-inverse over the branching tree, a secondary task in the null
     # space. Target prediction and velocity come from the shared parameters above.
     virtual_mechanism:

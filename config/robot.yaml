@@ -29,7 +29,7 @@ base:
   caster_offset: 0.20           # m, caster distance from the wheel axle along x
   column_radius: 0.03           # m, the neck column (visual and collision)
 
-# Six head joints, all stepper driven. max_acceleration is this project's choice (robot.md
+# Six head joints, all stepper driven. max_acceleration is this project's choice (docs/robot.md
 # leaves it open): 2000 deg/s^2 for the eyes, 200 deg/s^2 for the neck.
 joints:
   neck_pan:

@@ -23,7 +23,7 @@ REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config'
 SUITE_FILE = CONFIG / 'suite.yaml'
 
-# Used when config/suite.yaml is absent: the five executables of interfaces.md.
+# Used when config/suite.yaml is absent: the five executables of the README.
 DEFAULT_NODES = {
     'sim_bridge': ('sim_bridge', 'sim_bridge'),
     'stereo_perception': ('stereo_perception', 'stereo_perception'),

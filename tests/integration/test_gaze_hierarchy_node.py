@@ -1,5 +1,5 @@
 """The gaze_controller process on its own, fed by a probe: topics, parameters, services and bad
-input (interfaces.md), base goals only while the base is needed, the eyes' search. No
+input (the README's topic contract), base goals only while the base is needed, the eyes' search. No
 simulator: the probe publishes joint_states and target points on wall time (``use_sim_time``
 false) and plays the robot by echoing the head commands (the base never moves). The search is
 off unless a case turns it on, so that a lost target leaves the eyes where they are."""

@@ -365,7 +365,7 @@ def test_orbit_keeps_the_target_in_both_images_and_turns_the_base_less(rig):
 
 
 def test_approach_faces_the_target_drives_and_stops_short(rig):
-    # robot.md's approach scenario: 2.2 m away, 35 deg left, outside both fields of view.
+    # docs/robot.md's approach scenario: 2.2 m away, 35 deg left, outside both fields of view.
     t0 = rig.reset('approach')
     wait_for(lambda: sum(v.get('target_lost') == '0' for v in rig.status_values(t0)) > 30,
              60.0, 'the target found and tracked')
@@ -401,7 +401,7 @@ def test_approach_faces_the_target_drives_and_stops_short(rig):
     assert abs(bearing) <= math.radians(2.0), f'drove off at {math.degrees(bearing):.2f} deg'
     assert speed.max() <= 1.0 * 1.02, speed.max()
     assert abs(ahead[-1, 0] - 0.60) <= 0.03, ahead[-1, 0]
-    # robot.md: the target within +-50 px (u) and +-20 px (v) of where it should be; the
+    # docs/robot.md: the target within +-50 px (u) and +-20 px (v) of where it should be; the
     # mechanism centres it in both images.
     offsets = np.abs(s.uv[driving] - CENTRE)
     assert offsets[..., 0].max() <= 50.0 and offsets[..., 1].max() <= 20.0, offsets.max((0, 1))

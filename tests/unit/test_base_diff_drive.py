@@ -1,4 +1,4 @@
-"""Wheel formulas of the differential drive (paper 002 section 4, gaze_math.md A.8)."""
+"""Wheel formulas of the differential drive (paper 002 section 4, docs/gaze_math.md A.8)."""
 
 import math
 

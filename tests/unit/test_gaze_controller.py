@@ -290,6 +290,32 @@ def test_head_only_and_wheels_only_messages_drive_the_cycle_and_the_odometry():
     assert c.base_status(1.4)['joints_missing'] == 'none'
 
 
+@pytest.mark.parametrize('mode', ['track', 'approach'])
+def test_targets_before_any_wheel_reading_are_served_with_the_base_at_rest(mode):
+    """The head's broadcaster can be heard before the wheels' (or a head without a base): the
+    cycle runs with the base taken at rest at the origin, and odometry starts at the first
+    wheel reading."""
+    c = GazeController(MODEL, {'mode': mode, 'strategy': 'hierarchy', 'actuation_lead': 0.05})
+    for k in range(13):
+        c.on_joint_state(1.0 + k / 120.0, head_only(np.zeros(6)))
+    assert c.odometry.stamp is None
+    out = c.on_target(1.1, POINT, 1.11)
+    assert isinstance(out, CycleOutput) and out.head is not None
+    assert np.all(np.isfinite(out.head))
+
+
+def test_a_target_after_a_head_re_home_that_reset_the_odometry_is_served():
+    """A re-homed head (a simulator reset) restarts the odometry; with the wheels in a message
+    of their own, the next target can come before their next reading."""
+    c = controller()
+    q = np.array([0.3, 0.0, 0.2, 0.0, 0.2, 0.0])
+    feed(c, POINT, 1.2, q)
+    c.on_joint_state(1.3, head_only(np.zeros(6)))  # home again, faster than the steppers can
+    assert c.odometry.stamp is None
+    out = c.on_target(1.31, POINT, 1.32)
+    assert isinstance(out, CycleOutput) and out.head is not None
+
+
 def test_wheels_in_separate_messages_are_paired_for_the_odometry():
     c = controller()
     speed = 2.0  # rad/s both wheels: straight ahead

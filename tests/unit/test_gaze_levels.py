@@ -1,4 +1,4 @@
-"""The minimal-resource hierarchy (gaze_math.md A.2-A.7): closed forms, levels, hysteresis,
+"""The minimal-resource hierarchy (docs/gaze_math.md A.2-A.7): closed forms, levels, hysteresis,
 parameters and the approach sequence, without ROS."""
 
 import math

@@ -198,7 +198,7 @@ def test_nod_rate_is_the_sinusoid_velocity_on_the_sinusoid():
 
 
 def test_converges_on_a_static_target_with_the_eyes_doing_most(model):
-    target = np.array([1.5, 0.2, 1.25])     # robot.md's static scenario
+    target = np.array([1.5, 0.2, 1.25])     # docs/robot.md's static scenario
     run = simulate(model, lambda t: target, 4.0)
     assert run['error'][-1] < 0.5 and run['error'][-30:].max() < 0.5
     q = run['q'][-1]
@@ -395,7 +395,7 @@ def approach(model, strategy, world, duration, base_lag=0.1, speed_lag=0.3, repo
 
 @pytest.mark.parametrize('null_space', ['posture', 'nod', 'none'])
 def test_approach_faces_the_target_then_drives_straight_and_stops_short(model, null_space):
-    """robot.md's approach scenario: 2.2 m away, 35 deg left; stop 0.6 m short of it."""
+    """docs/robot.md's approach scenario: 2.2 m away, 35 deg left; stop 0.6 m short of it."""
     params = default_params()
     params['virtual_mechanism.null_space'] = null_space
     params['approach_distance'] = 0.6

@@ -16,7 +16,7 @@ PACKAGES = {
     'base_driver': ['base_driver'],
     'sim_bridge': ['sim_bridge'],
 }
-TOP_LEVEL = {'ros_ws', 'src', 'config', 'tests', 'bench', 'README.md', '.ci'}
+TOP_LEVEL = {'ros_ws', 'src', 'config', 'tests', 'bench', 'docs', 'README.md', '.ci'}
 
 
 def tracked_top_level():

@@ -1,4 +1,4 @@
-"""The single robot description carries the numbers of robot.md, and the URDF follows it."""
+"""The single robot description carries the numbers of docs/robot.md, and the URDF follows it."""
 
 import math
 import os
@@ -15,10 +15,10 @@ from head_kinematics.description import (ALL_JOINTS, HEAD_JOINTS, load_descripti
                                          MOCK_HARDWARE, urdf_from_description, WHEEL_JOINTS)
 
 REPO = Path(__file__).resolve().parents[2]
-SPEC = REPO.parent / 'shared' / 'spec' / 'robot.md'
+SPEC = REPO / 'docs' / 'robot.md'
 DEG = math.pi / 180.0
 
-# robot.md, transcribed: (range deg, max speed deg/s, step deg).
+# docs/robot.md, transcribed: (range deg, max speed deg/s, step deg).
 SPEC_JOINTS = {
     'neck_pan': (30.0, 43.2, 0.072),
     'neck_tilt': (30.0, 43.2, 0.072),
@@ -76,8 +76,7 @@ def test_cameras_match_robot_md(desc):
         assert c.frame == f'{side}_camera_optical_frame'
 
 
-@pytest.mark.skipif(not SPEC.is_file(), reason='robot.md not beside the checkout')
-def test_transcription_matches_the_spec_text():
+def test_docs_robot_md_gives_the_numbers_of_the_description(desc):
     text = SPEC.read_text(encoding='utf-8')
     for needle in ('D_r = 0.40 m', 'd_w = 0.15 m', '1.05 m above', '±d_x = ±0.150 m',
                    'd_y = 0.200 m', '0.03 m in front', 'f_x = f_y = 350 px', 'c_x = 199.5',
@@ -91,6 +90,9 @@ def test_transcription_matches_the_spec_text():
             seen[name] = (float(rng), float(speed), float(step))
     for name, values in SPEC_JOINTS.items():
         assert seen[name] == values, name
+        joint = desc.joint(name)
+        assert (joint.upper / DEG, joint.max_velocity / DEG, joint.step / DEG) == \
+            pytest.approx(values), name
 
 
 def test_urdf_is_generated_from_the_description(desc):

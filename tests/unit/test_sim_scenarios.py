@@ -1,4 +1,4 @@
-"""The reference scenarios of robot.md as functions of time."""
+"""The reference scenarios of docs/robot.md as functions of time."""
 
 import math
 

@@ -27,7 +27,7 @@ the clock) into :class:`CycleOutput` commands. Around the strategy's geometry it
   stop service) always sends one zero goal: the user asked the robot to stop;
 * one camera only: while points are missing but one camera still reports the target's pixel,
   both eyes turn together (conjugately) toward it by look-and-move from the joint angles at
-  that image's instant (``gaze_math.md`` D), until both cameras see it again;
+  that image's instant (``docs/gaze_math.md`` D), until both cameras see it again;
 * clamping every command to the joint ranges (reported), and the status values.
 
 Times are seconds of the node clock; angles rad; lengths m.
@@ -622,10 +622,13 @@ class GazeController:
         c, s = math.cos(pose_exec[2]), math.sin(pose_exec[2])
         vo = self.predictor.velocity
         target_velocity = (c * vo[0] + s * vo[1], -s * vo[0] + c * vo[1], float(vo[2]))
+        # Before the first wheel reading (the head's broadcaster heard first, a head without a
+        # base, the odometry restarted by a re-homed head) the base is at rest at the origin.
+        odometry_age = (0.0 if self.odometry.stamp is None
+                        else max(0.0, t_exec - self.odometry.stamp))
         cmd = self.strategy.solve(target_exec, q, BaseState(
-            self.mode, w, v, self.head_velocity, target_velocity,
-            max(0.0, t_exec - self.odometry.stamp), self.odometry.pose[2]), dt,
-            self.last_point_stamp)
+            self.mode, w, v, self.head_velocity, target_velocity, odometry_age,
+            self.odometry.pose[2]), dt, self.last_point_stamp)
         out = CycleOutput()
         head = np.asarray(cmd.head, dtype=float)
         if head.shape != (6,) or not np.all(np.isfinite(head)):

@@ -1,17 +1,17 @@
 """Eye policies: where both eyes should look for a target given in the head frame.
 
-* ``symmetric``: paper 002's optimal observation pose (``gaze_math.md`` A.6). Both eyes take the
-  same pan and the same tilt (the calibrated relative pose of the cameras is kept) so that the
-  target's image offsets from the image centres are symmetric, du_l = -du_r and dv_l = -dv_r.
-  With one angle fixed, the optical-frame coordinates are linear in (cos, sin) of the other, so
-  each condition is a conic on the unit circle, i.e. a quartic in sin(angle). Tilt is solved
-  first with the pan pointing from the middle of the eye modules at the target, then pan with
-  that tilt, alternating until both hold, each root continued from the previous pass. Roots
-  behind a camera or spurious (from squaring) are dropped; the remaining root with the smallest
-  residual wins (ties: the one nearest the reference angle). The passes search the eyes' whole
-  front hemisphere; the joint ranges apply to the converged pose: a pose outside them means the
-  eyes cannot reach it (the head must help), and the best effort holds the angle that is out
-  at its limit while meeting the other condition.
+* ``symmetric``: paper 002's optimal observation pose (``docs/gaze_math.md`` A.6). Both eyes take
+  the same pan and the same tilt (the calibrated relative pose of the cameras is kept) so that the
+  target's image offsets from the image centres are symmetric, du_l = -du_r and dv_l = -dv_r. With
+  one angle fixed, the optical-frame coordinates are linear in (cos, sin) of the other, so each
+  condition is a conic on the unit circle, i.e. a quartic in sin(angle). Tilt is solved first with
+  the pan pointing from the middle of the eye modules at the target, then pan with that tilt,
+  alternating until both hold, each root continued from the previous pass. Roots behind a camera or
+  spurious (from squaring) are dropped; the remaining root with the smallest residual wins (ties:
+  the one nearest the reference angle). The passes search the eyes' whole front hemisphere; the
+  joint ranges apply to the converged pose: a pose outside them means the eyes cannot reach it (the
+  head must help), and the best effort holds the angle that is out at its limit while meeting the
+  other condition.
 * ``verge``: each eye's optical axis through the target (the principal point on the target):
   ``HeadModel.verge_eyes``' closed form, in the paper's frames.
 
@@ -255,7 +255,7 @@ def _real_roots_in(poly, lo, hi):
 
 
 def conic_quartic(A, B, C, D, E, F):
-    """The quartic (a4, a3, a2, a1, a0) in s = sin(a) of the conic of ``gaze_math.md`` A.6.
+    """The quartic (a4, a3, a2, a1, a0) in s = sin(a) of the conic of ``docs/gaze_math.md`` A.6.
 
     From A c^2 + B c s + C s^2 + D c + E s + F = 0 with c^2 = 1 - s^2:
     c (B s + D) = -((C - A) s^2 + E s + A + F), squared.

@@ -1,7 +1,7 @@
 """ROS node ``gaze_controller``: target points in, stepper and base commands out.
 
 Thin wrapper around :class:`gaze_controller.controller.GazeController` (topics of
-``interfaces.md``):
+the README's topic table):
 
 * subscribes ``target/point`` (PointStamped in ``base_frame``), ``target/left_pixel``,
   ``target/right_pixel`` (PointStamped, x = u, y = v px) and ``joint_states`` (sensor QoS;

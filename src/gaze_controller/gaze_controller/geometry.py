@@ -1,6 +1,6 @@
 """The head's geometry in paper 002's camera-style frames, built once from the robot description.
 
-``gaze_math.md`` section A works in camera style (X right, Y down, Z forward) with the paper's
+``docs/gaze_math.md`` section A works in camera style (X right, Y down, Z forward) with the paper's
 pan (positive to the right) and tilt (positive down). This module is where the ROS side (REP-103
 base_link, URDF joint signs) meets it, and it converts only through
 ``head_kinematics.transforms`` (``REP103_TO_CAMSTYLE``, ``paper_angles_from_ros``,
@@ -12,10 +12,10 @@ base_link, URDF joint signs) meets it, and it converts only through
   the camera (optical frame) is fixed to it by the hand-eye transform.
 
 Every offset (eye modules, 0.03 m optical offset, intrinsics) comes from the description. The
-closed forms of ``eye_pose`` and ``hierarchy`` assume the joint layout of ``robot.md`` (pan about
-the vertical, tilt about the pan link's lateral axis, each pair of axes intersecting); the
-constructor checks it and refuses another layout. Hot paths use plain floats (a few
-microseconds per call matter at 30 Hz and in the benchmark).
+closed forms of ``eye_pose`` and ``hierarchy`` assume the joint layout of ``docs/robot.md``
+(pan about the vertical, tilt about the pan link's lateral axis, each pair of axes
+intersecting); the constructor checks it and refuses another layout. Hot paths use plain
+floats (a few microseconds per call matter at 30 Hz and in the benchmark).
 """
 
 import math
@@ -89,7 +89,7 @@ class HeadGeometry:
         links = model.link_transforms(-offsets)
         pan0, head0 = links['neck_pan_link'], links['neck_tilt_link']
         if not np.allclose(pan0[:3, 3], head0[:3, 3], atol=1e-9):
-            raise ValueError('neck pan and tilt axes must intersect (robot.md)')
+            raise ValueError('neck pan and tilt axes must intersect (docs/robot.md)')
         if not np.allclose(pan0[:2, 3], 0.0, atol=1e-9):
             raise ValueError("the neck pan axis must pass through base_link's z axis")
         self.neck_origin = head0[:3, 3].copy()
@@ -101,7 +101,7 @@ class HeadGeometry:
             eye_pan0 = links[f'{side}_eye_pan_link']
             tilt0 = links[f'{side}_eye_tilt_link']
             if not np.allclose(eye_pan0[:3, 3], tilt0[:3, 3], atol=1e-9):
-                raise ValueError(f'{side} eye: pan and tilt axes must intersect (robot.md)')
+                raise ValueError(f'{side} eye: pan and tilt axes must intersect (docs/robot.md)')
             self.module[side] = tuple(float(v) for v in M @ (head2base_inv @ eye_pan0)[:3, 3])
             cam = links[model.camera[side].frame]
             cam2tilt = invert_transform(tilt0) @ cam

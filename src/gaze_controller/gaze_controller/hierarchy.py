@@ -1,4 +1,6 @@
-"""Paper 002's minimal-resource hierarchy: eyes, then head, then base (``gaze_math.md`` A.2-A.7).
+"""Paper 002's minimal-resource hierarchy: eyes, then head, then base.
+
+``docs/gaze_math.md`` A.2-A.7.
 
 For each target the eyes alone act while they can hold the target in their desired pose
 (``eye_pose``) within their working limits and the head-to-target angles stay inside the
@@ -68,7 +70,7 @@ def _wrap(a):
 def ramp_position(x0, v0, target, max_velocity, max_acceleration, dt):
     """Position (rad) of a stepper joint ``dt`` s ahead on its way from (x0, v0) to ``target``.
 
-    The joint follows the time-optimal trapezoidal profile of ``robot.md``: accelerate at
+    The joint follows the time-optimal trapezoidal profile of ``docs/robot.md``: accelerate at
     ``max_acceleration`` up to ``max_velocity``, coast, brake to stop on the target (and come
     back if it is too fast to stop in time).
     """

@@ -1,7 +1,7 @@
 """Gaze strategy ``virtual_mechanism``: paper 001's weighted redundancy resolution.
 
 Each eye gets a virtual prismatic joint of length ``l`` along its optical axis; its tip is
-``x_vm = p_cam(q) + l z_cam(q)`` (``gaze_math.md`` section B). The task puts both tips on the
+``x_vm = p_cam(q) + l z_cam(q)`` (``docs/gaze_math.md`` section B). The task puts both tips on the
 3D target (6 rows). The joints form paper 001's branching tree, in this module's *VM order*::
 
     [base_yaw (optional) | neck_pan, neck_tilt |

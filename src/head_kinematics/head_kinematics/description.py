@@ -315,7 +315,7 @@ def ros2_control_xml(desc, hardware_plugin=MOCK_HARDWARE, hardware_params=None):
 
 
 def urdf_from_description(desc, hardware_plugin=MOCK_HARDWARE, hardware_params=None):
-    """The URDF (XML text) of the robot; links and joints follow ``robot.md``'s frame tree.
+    """The URDF (XML text) of the robot; links and joints follow ``docs/robot.md``'s frame tree.
 
     The ``<ros2_control>`` block (:func:`ros2_control_xml`, with ``hardware_plugin`` and
     ``hardware_params``) closes it; ``hardware_plugin=None`` leaves the block out.

@@ -31,7 +31,7 @@ What is here: forward kinematics to every frame and to a target ``d_T`` along ea
 point, eq. 6), the fixation inverse kinematics for vergence on gaze (eq. 11) and for version
 with the pan held (eq. 12), the analytic 3 x 7 head Jacobian (eq. 13) and the constrained 3 x 5
 one (eq. 14), and the singular configurations of section V, named. The reference robot of
-``robot.md`` is one configuration of this machinery (:func:`reference_head`).
+``docs/robot.md`` is one configuration of this machinery (:func:`reference_head`).
 """
 
 from dataclasses import dataclass, field, fields, replace
@@ -706,7 +706,7 @@ def fixation_derivative(pl, zl, pr, zr, dpl=None, dzl=None, dpr=None, dzr=None,
 
 @dataclass(frozen=True)
 class ReferenceHead:
-    """The reference robot of ``robot.md`` as a :class:`GeneralizedHead` (Fick, neck elevation).
+    """The reference robot of ``docs/robot.md``: a :class:`GeneralizedHead` (Fick, neck elevation).
 
     Attributes
     ----------

@@ -1,4 +1,4 @@
-"""The reference robot of ``robot.md`` as a kinematic model built from the robot description.
+"""The reference robot of ``docs/robot.md`` as a kinematic model built from the robot description.
 
 Chain (REP-103): base_link -> neck_pan -> neck_tilt -> {left,right}_eye_pan -> _eye_tilt ->
 camera optical frame (the hand-eye transform). Joint vectors are in
@@ -17,7 +17,7 @@ hold the two implementations equal to rounding.
 
 On top of the forward kinematics: the gaze state at a configuration (fixation point, vergence,
 version, baseline), the virtual-mechanism tips and their analytic branching Jacobian (paper 001,
-``gaze_math.md`` B), and the closed-form "verge" inverse kinematics that centres a point in
+``docs/gaze_math.md`` B), and the closed-form "verge" inverse kinematics that centres a point in
 both cameras for given neck angles.
 """
 

@@ -55,9 +55,9 @@ __all__ = [
     'run_node',
 ]
 
-#: Commands, goals and states: reliable, depth 10 (interfaces.md).
+#: Commands, goals and states: reliable, depth 10 (README, "Topics, services and parameters").
 COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
-#: Sensor publishers use the default reliable profile (interfaces.md).
+#: Sensor publishers use the default reliable profile (README, "Topics, services and parameters").
 SENSOR_PUB_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: Sensor subscribers use the sensor-data profile (REP-2003).
 SENSOR_SUB_QOS = qos_profile_sensor_data

@@ -8,7 +8,7 @@ Two frame conventions meet in this project:
 
 * REP-103 (every ROS message, the URDF): x forward, y left, z up; for optical frames z
   forward, x right, y down.
-* The papers' camera style (``gaze_math.md``, paper 002): X right, Y down, Z forward for the
+* The papers' camera style (``docs/gaze_math.md``, paper 002): X right, Y down, Z forward for the
   head and the eyes too; pan R_p(a) turns +Z toward +X (to the right), tilt R_t(a) turns +Z
   toward +Y (down).
 * Paper 000's head style (Sharkey, Murray, Heuring): x left, y up, z forward for every frame

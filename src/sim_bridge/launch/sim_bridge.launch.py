@@ -11,7 +11,7 @@ Arguments:
   the parameter files in ``config/`` are keyed ``/**/<node>:``, so they apply in any namespace;
 * ``log_level``;
 * ``respawn`` (``false``): restart the node when it dies.
-* ``scenario`` (default ``static``): static, orbit, approach or step (robot.md); overrides
+* ``scenario`` (default ``static``): static, orbit, approach or step (docs/robot.md); overrides
   the file.
 """
 
@@ -37,7 +37,7 @@ def generate_launch_description():
         DeclareLaunchArgument('respawn', default_value='false',
                               description='restart the node when it dies'),
         DeclareLaunchArgument('scenario', default_value='static',
-                              description='static, orbit, approach or step (robot.md)'),
+                              description='static, orbit, approach or step (docs/robot.md)'),
         Node(
             package='sim_bridge', executable='sim_bridge', name='sim_bridge',
             namespace=LaunchConfiguration('namespace'),

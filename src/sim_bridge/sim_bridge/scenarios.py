@@ -1,4 +1,4 @@
-"""The reference scenarios of ``robot.md``: where the target is, as a function of time. No rclpy.
+"""The reference scenarios of ``docs/robot.md``: where the target is over time. No rclpy.
 
 Every scenario is a callable ``position(t)`` giving the target's centre in ``world`` (m) at
 scenario time ``t`` (s; 0 when the scenario is selected or the world is reset). The robot

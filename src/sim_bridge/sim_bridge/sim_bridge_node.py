@@ -1,4 +1,4 @@
-"""ROS 2 node ``sim_bridge``: the simulated robot on the ROS graph (topics of interfaces.md).
+"""ROS 2 node ``sim_bridge``: the simulated robot on the ROS graph (the README's topics).
 
 The node is the clock: it publishes ``/clock`` (absolute: under a namespace the simulator's
 clock stays the one every node on simulated time listens to) and stamps everything with
@@ -159,8 +159,8 @@ class SimBridgeNode(Node):
         def d(*args, **kwargs):
             return declare_parameter(self, *args, **kwargs)
         return {
-            'scenario': d('scenario', 'static', 'What the target does (robot.md); settable at '
-                          'run time, the scenario then restarts', choices=SCENARIOS),
+            'scenario': d('scenario', 'static', 'What the target does (docs/robot.md); settable '
+                          'at run time, the scenario then restarts', choices=SCENARIOS),
             'target_type': d('target_type', 'sphere', 'The target: red sphere of radius 0.04 m '
                              'or a printed checkerboard', choices=TARGET_TYPES, read_only=True),
             'physics_rate': d('physics_rate', 240.0, 'Physics steps per simulated second; '

@@ -35,7 +35,7 @@ __all__ = [
     'sim_urdf',
 ]
 
-#: Radius (m) of the default target, a saturated red sphere (robot.md).
+#: Radius (m) of the default target, a saturated red sphere (docs/robot.md).
 TARGET_RADIUS = 0.04
 #: Colour of the sphere target (RGBA, 0..1).
 TARGET_RGBA = (1.0, 0.0, 0.0, 1.0)

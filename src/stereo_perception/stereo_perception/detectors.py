@@ -9,7 +9,7 @@ Two detectors, chosen by the node parameter ``detector``:
 * :class:`ColorBlobDetector` (``'color_blob'``): pixels inside an HSV box (hue range in
   degrees, wrapping through 0 deg for red), the largest connected blob, holes filled, centroid
   from the blob's image moments; a half-resolution pass first limits the work to where the
-  colour is. Default: the saturated red sphere of ``robot.md``.
+  colour is. Default: the saturated red sphere of ``docs/robot.md``.
 * :class:`CheckerboardDetector` (``'checkerboard'``): ``cv2.findChessboardCorners`` and
   ``cv2.cornerSubPix`` on the inner corners; the target point is the board centre, mapped
   through the homography fitted to all corners (exact under perspective, unlike their mean).

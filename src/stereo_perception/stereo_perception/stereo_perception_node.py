@@ -1,7 +1,7 @@
 """ROS node: the target in both camera images, triangulated with the joint angles of their instant.
 
 Thin wrapper around :class:`stereo_perception.pipeline.StereoPerception`: parameters, topics,
-message conversion and throttled warnings. Topics (``interfaces.md``):
+message conversion and throttled warnings. Topics (the README's topic table):
 
 * subscribes ``stereo/{left,right}/image_raw``, ``stereo/{left,right}/camera_info`` and
   ``joint_states`` (sensor-data QoS; images and camera_info reliable with

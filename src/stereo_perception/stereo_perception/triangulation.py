@@ -4,7 +4,7 @@ Pure numpy (OpenCV only to undistort pixels), no rclpy. Each camera is given by 
 and its optical frame pose ``camera2base`` (4 x 4, the frame the result is expressed in) at
 the instant the images were taken, i.e. from the joint angles of that instant.
 
-* :func:`linear_triangulation`: paper 002 section 3.2.1 (``gaze_math.md`` A.1). With the
+* :func:`linear_triangulation`: paper 002 section 3.2.1 (``docs/gaze_math.md`` A.1). With the
   transform base -> camera written as rows ``[r_i^T | p_i]`` and the normalised image point
   (x, y) = K^-1 (u, v, 1), each camera gives two linear equations
   ``(r_1 - x r_3) . P = x p_3 - p_1`` and ``(r_2 - y r_3) . P = y p_3 - p_2``; the four
