@@ -126,7 +126,10 @@ def test_head_state_publisher_drops_joint_states_until_the_first_clock():
 
         verged = MODEL.verge_eyes(TARGET, 0.05, -0.03)      # the eyes fixate: a fixation point
         assert verged.reachable
-        early = [1000.0 + 0.01 * k for k in range(5)]
+        # One reading before any /clock: the warning says it was taken (and dropped) then. More
+        # of them could still wait in the node's queue when the clock starts: its executor
+        # takes a message per topic in turn, and they would rightly count as fresh then.
+        early = [1000.0]
         for t in early:
             joints.publish(joint_state(t, verged.q))
         wait_for(lambda: 'joint state dropped: no /clock yet' in node.output(), TIMEOUT,

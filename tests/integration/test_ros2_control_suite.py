@@ -47,10 +47,15 @@ def test_the_joint_states_are_those_of_two_broadcasters(rig):
     assert 80 <= len(heads) <= 101 and 40 <= len(wheels) <= 51, (len(heads), len(wheels))
     assert all(math.isnan(v) for m in heads for v in m.velocity)
     assert 'robot1_caster_swivel' in wheels[-1].name
-    # The nodes listened: they report the joint they do not know, and only it.
-    wait_for_unknown = [v for v in rig.status_values(rig.now() - 1.0)
-                        if 'robot1_caster_swivel' in v.get('unknown_joints', '')]
-    assert wait_for_unknown, rig.status_values(rig.now() - 1.0)[-1:]
+    # The nodes listened: they report the joint they do not know, and only it (within 5 s of
+    # simulated time: gaze/status may come later than the joint states).
+    t_end = rig.now() + 5.0
+    while True:
+        values = rig.status_values(rig.now() - 1.0)
+        if any('robot1_caster_swivel' in v.get('unknown_joints', '') for v in values):
+            break
+        assert rig.now() < t_end, values[-1:]
+        rig.wait_sim(0.2)
 
 
 def test_static_fixation_within_a_pixel(rig):
