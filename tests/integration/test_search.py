@@ -31,10 +31,10 @@ FIX_PX = 2.0
 FIX_HOLD = 0.3
 #: m from the eye-height point above the robot.
 DISTANCE = 1.5
-#: (azimuth, elevation) (deg, + left, + up) of every placement: around the robot at eye height
-#: every 65-70 deg on both sides, none inside the home view (+-29.7 deg), behind it included,
-#: and above, below and behind above the view.
-PLACEMENTS = [(45, 0), (115, 0), (180, 0), (250, 0), (320, 0), (0, 50), (0, -50), (200, 20)]
+#: (azimuth, elevation) (deg, + left, + up) of every placement: around the robot at eye height,
+#: none inside the home view (+-29.7 deg), behind it included, and above and below the view.
+PLACEMENTS = [(45, 0), (80, 0), (115, 0), (150, 0), (180, 0), (215, 0), (250, 0), (285, 0),
+              (320, 0), (0, 50), (0, -50), (200, 20)]
 
 
 @pytest.fixture(scope='module')
