@@ -118,6 +118,56 @@ def test_base_driver_on_a_clock_that_jumps_back_and_forward():
         driver.stop()
 
 
+def test_base_driver_goal_on_a_clock_that_jumps_back_and_forward():
+    """Goal mode: a jump back mid-goal restarts the driver (the goal's plan lies in the new
+    timeline's future) and the base holds; a jump forward makes the readings old, the watchdog
+    stops the base; in both cases a goal stamped on the new timeline drives it again."""
+    domain = new_domain_id()
+    driver = NodeProcess('base_driver', 'base_driver', domain, params={'use_sim_time': True})
+    probe = Probe(domain, name='clock_jump_goal_probe')
+    try:
+        clock = FakeClock(probe, start=1000.0)
+        wheels = Wheels(probe, start=(0.0, 0.0))
+        goals = probe.publisher(PoseStamped, 'base_driver/goal')
+        probe.wait_for_subscribers(goals, timeout=30.0)
+        wheels.commands.wait(5, timeout=30.0)
+
+        def goal(distance):
+            msg = PoseStamped()
+            msg.header.frame_id = 'base_link'
+            msg.header.stamp = sec_to_stamp(clock.now())
+            msg.pose.position.x = distance
+            msg.pose.orientation.w = 1.0
+            goals.publish(msg)
+
+        for jump, word in ((-0.9, 'back'), (5.0, 'forward')):
+            start = wheels.setpoints()[0]
+            goal(3.0)       # 40 rad of wheel: still rolling when the clock jumps
+            wait_for(lambda: wheels.setpoints()[0] > start + 2.0, 20.0, 'the base rolling')
+            clock.jump(jump)
+            t_jump = clock.now()
+            wait_for(lambda: f'clock jumped {word}' in driver.output(), 30.0,
+                     f'the {word} jump logged')
+            wait_for(lambda: clock.now() > t_jump + 3.0, 20.0, '3 s after the jump')
+            moving = [t for t, _ in setpoint_changes(wheels, t_jump)]
+            assert not moving or max(moving) < t_jump + 1.0, (
+                f'the wheels were still commanded to move {max(moving) - t_jump:.2f} s after '
+                f'the clock jumped {word}: {driver.output()}')
+            assert wheels.setpoints()[0] < start + 40.0       # the old goal did not go on
+            rest = wheels.setpoints()[0]
+            goal(0.5)
+            wait_for(lambda: wheels.setpoints()[0] > rest + 1.0, 20.0,
+                     f'a goal driving after the {word} jump')
+            wait_for(lambda: not setpoint_changes(wheels, clock.now() - 0.5), 20.0,
+                     'at rest after that goal')
+        log = driver.output()
+        assert log.count('clock jumped') == 2, log
+        assert driver.alive()
+    finally:
+        probe.close()
+        driver.stop()
+
+
 def _point_at(io, t, q, clock, deadline_s=2.0):
     """Publish /clock ``t``, joint states at ``q`` 10 ms either side of ``t`` (none at ``t``
     itself) and the images of ``t``; the target/point stamped ``t`` (m), or None."""
@@ -299,12 +349,13 @@ def stamps_where(status, key, value, received):
             if r >= received and {kv.key: kv.value for kv in m.status[0].values}.get(key) == value]
 
 
-def test_gaze_controller_watchdog_and_search_fire_on_the_new_timeline():
+@pytest.mark.parametrize('mode', ['track', 'approach'])
+def test_gaze_controller_watchdog_and_search_fire_on_the_new_timeline(mode):
     cfg = node_parameters('gaze_controller')
     timeout, delay = cfg['target_timeout'], cfg['search_delay']
     domain = new_domain_id()
     node = NodeProcess('gaze_controller', 'gaze_controller', domain,
-                       params={'use_sim_time': True})
+                       params={'use_sim_time': True, 'mode': mode})
     probe = Probe(domain, name='clock_jump_gaze_probe')
     try:
         clock = FakeClock(probe, start=1000.0)
