@@ -186,7 +186,8 @@ def _point_at(io, t, q, clock, deadline_s=2.0):
 def test_stereo_perception_never_mixes_the_joint_states_of_two_timelines():
     """A jump back by 0.3 s, well within the joint buffer's 2 s: the head's readings of the old
     timeline still cover the new one's first instants. Images of the new timeline must be
-    triangulated with the new readings only, not interpolated between old ones."""
+    triangulated with the new readings only, not interpolated between old ones. Then a jump
+    forward by 5 s: points come again, on the new time."""
     domain = new_domain_id()
     node = NodeProcess('stereo_perception', 'stereo_perception', domain,
                        params={'use_sim_time': True, 'reliable_images': True})
@@ -245,6 +246,19 @@ def test_stereo_perception_never_mixes_the_joint_states_of_two_timelines():
             f'triangulated at {got}, {np.linalg.norm(got - TARGET):.3f} m from the target: '
             "the old timeline's joint states were used")
         assert node.output().count('clock jumped') == 1, node.output()
+
+        # Forward by 5 s (a bag played from later on): logged, and points come on the new time
+        # with the readings of the new time (the neck panned back to Q).
+        t3 = round(t2 + 5.0, 6)
+        got = None
+        for k in range(10):
+            got = _point_at(io, round(t3 + 0.03 * k, 6), Q, io.clock)
+            if got is not None:
+                break
+        assert 'clock jumped forward' in node.output(), node.output()
+        assert got is not None, f'no target/point after the forward jump: {node.output()}'
+        assert np.linalg.norm(got - TARGET) < 0.01, got
+        assert node.output().count('clock jumped') == 2, node.output()
         assert node.alive()
     finally:
         probe.close()
