@@ -4,7 +4,7 @@ them. The test can stop them, or push them along a script, which the simulator n
 
 import threading
 
-from head_kinematics.description import ALL_JOINTS
+from head_kinematics.description import ALL_JOINTS, load_description
 from head_kinematics.ros_utils import stamp_to_sec
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -13,6 +13,9 @@ from .rosgraph import wait_for
 from .trajectory_reference import TrajectoryReference
 
 __all__ = ['Wheels', 'wait_idle']
+
+#: rad/s: the fastest the wheels turn (config/robot.yaml).
+WHEEL_MAX_VELOCITY = load_description().base.wheel_max_velocity
 
 
 class Wheels:
@@ -26,6 +29,7 @@ class Wheels:
         self.positions = list(start)
         self.velocities = [0.0, 0.0]
         self.reference = TrajectoryReference(self._now(), start, self.velocities)
+        self._last_follow = self._now()
         self.feeding = True
         self.script = None
         self.sent = []
@@ -49,8 +53,16 @@ class Wheels:
                  for pt in msg.points], stamp=stamp_to_sec(msg.header.stamp))
 
     def _follow(self, now):
+        # Exactly as sampled, but never faster than the wheels turn: when this process was held
+        # up, its newest trajectory can be far from the one it was playing (the plan ran on),
+        # and real wheels get there at their speed instead of jumping.
         positions, velocities = self.reference.sample(now)
-        self.positions, self.velocities = list(positions), list(velocities)
+        dt = max(now - self._last_follow, 0.0)
+        self._last_follow = now
+        reach = WHEEL_MAX_VELOCITY * dt
+        self.positions = [p0 + min(max(p - p0, -reach), reach)
+                          for p0, p in zip(self.positions, positions)]
+        self.velocities = list(velocities)
 
     def _publish(self):
         if not self.feeding:

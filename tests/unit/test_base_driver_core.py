@@ -13,7 +13,7 @@ import math
 
 from base_driver.diff_drive import DiffDrive, limits_from_base, MotionLimits
 from base_driver.driver import (BaseDriverCore, BRAKE_SAMPLE, DriverSettings, GOAL, IDLE,
-                               parse_goal, REST_HOLD, STOP)
+                               parse_goal, REST_HOLD, STOP, VELOCITY)
 from base_driver.odometry import arc_step, quaternion_from_yaw
 from head_kinematics.description import load_description
 import numpy as np
@@ -457,6 +457,38 @@ def test_clock_restart_starts_over():
     assert core.on_joint_state(0.03, 0.03, 0.0, 0.0) is None
     out = core.tick(0.04)
     assert out.setpoints == (0.0, 0.0) and core.mode == IDLE
+
+
+@pytest.mark.parametrize('source', ['goal', 'cmd_vel'])
+def test_a_forward_clock_jump_stops_the_motion_and_a_new_command_drives_again(source):
+    """Forward by 5 s mid-motion (a bag played from later on): the goal or cmd_vel being obeyed
+    is too old on the new timeline, and the base comes to rest whichever comes first after the
+    jump, the readings or the tick; odometry goes on."""
+    rig = Rig()
+    if source == 'goal':
+        rig.goal(0.0, 3.0)
+    else:
+        assert rig.core.on_cmd_vel(rig.t, (0.5, 0, 0), (0, 0, 0), stamp=rig.t)[0]
+    rig.run(0.4)
+    speed = rig.core.linear
+    assert speed > 0.2
+    pose = rig.core.odometry.pose
+    # What the last trajectory still had the wheels roll: its horizon, then its braking tail.
+    tail = (speed * SETTINGS.trajectory_horizon + speed ** 2 / (2 * LIMITS.stop_deceleration)) \
+        * 2.0 / BASE.wheel_diameter
+    rig.t = round(rig.t + 5.0, 9)
+    rig.core.on_clock_jump(rig.t, 5.0)
+    assert rig.core.mode not in (GOAL, VELOCITY)
+    rig.controller = TrajectoryReference(rig.t, rig.wheels, np.zeros(2))  # ran to its end
+    rig.velocity = np.zeros(2)
+    start = rig.wheels.copy()
+    rig.run(1.0)
+    assert rig.core.mode == IDLE and rig.core.linear == 0.0
+    assert np.all(np.abs(rig.wheels - start) <= tail + 0.02), (rig.wheels - start, tail)
+    assert rig.core.odometry.pose[0] >= pose[0]     # the same odometry frame
+    assert rig.goal(0.0, 0.5) == (True, 'new')
+    rig.run(0.5)
+    assert rig.core.linear > 0.1
 
 
 def stream_goals(rig, heading_at, duration, noise=0.0, seed=0, gap=None):

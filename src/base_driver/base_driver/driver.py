@@ -347,12 +347,15 @@ class BaseDriverCore:
         Back: every time the core holds (the readings', the last cmd_vel's, the trajectories
         sent) lies in the new timeline's future, where no watchdog would ever fire. Odometry
         and the set-points start over from the next joint_states, with the base held, as at
-        start-up. Forward: the readings and the last cmd_vel are old on the new timeline, so
-        the joint_states watchdog stops the base at the next tick, and fresh readings re-arm
-        it: nothing to reset.
+        start-up. Forward: the goal or cmd_vel being obeyed is older than ``goal_max_age`` /
+        its timeout on the new timeline, and would be refused if it came now: the motion stops
+        as an unforeseen stop (whether fresh readings or the next tick come first), and a new
+        goal or cmd_vel drives again. Odometry goes on.
         """
         if delta < 0.0:
             self._restart()
+        elif self.mode in (GOAL, VELOCITY):
+            self._stop_unforeseen()
         self._latest_now = now
 
     def on_joint_state(self, now, stamp, left, right, rate_left=math.nan, rate_right=math.nan):
