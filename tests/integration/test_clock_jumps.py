@@ -222,6 +222,13 @@ def test_stereo_perception_never_mixes_the_joint_states_of_two_timelines():
             except TimeoutError:
                 continue
         assert stamped(io.point, t_last), node.output()
+        # A burst resent while that point was on its way may still wait in the node's queue:
+        # one reading more and a pair before it, triangulated only once every reading sent
+        # earlier on the topic has been taken.
+        t_mark = round(t1 + 0.41, 6)
+        io.joints.publish(joint_state(round(t1 + 0.415, 6), Q))
+        io.publish_images(stereo_images(t_mark, Q))
+        wait_for(lambda: stamped(io.point, t_mark), 10.0, 'every old reading taken')
         # Back by 0.3 s; on the new timeline the neck has panned 0.05 rad. The node's /clock
         # subscription keeps the newest message only: the pair is sent until the jump is seen.
         for _ in range(20):
