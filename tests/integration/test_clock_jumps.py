@@ -120,8 +120,8 @@ def test_base_driver_on_a_clock_that_jumps_back_and_forward():
 
 def test_base_driver_goal_on_a_clock_that_jumps_back_and_forward():
     """Goal mode: a jump back mid-goal restarts the driver (the goal's plan lies in the new
-    timeline's future) and the base holds; a jump forward makes the readings old, the watchdog
-    stops the base; in both cases a goal stamped on the new timeline drives it again."""
+    timeline's future) and the base holds; a jump forward stops the goal (too old on the new
+    timeline); in both cases a goal stamped on the new timeline drives it again."""
     domain = new_domain_id()
     driver = NodeProcess('base_driver', 'base_driver', domain, params={'use_sim_time': True})
     probe = Probe(domain, name='clock_jump_goal_probe')
