@@ -59,13 +59,18 @@ class CmdVel:
         self.pub.publish(msg)
 
 
-def test_base_driver_on_a_clock_that_jumps_back_and_forward():
+def _base_driver_on_fake_clock(name):
+    """A base_driver on the test's clock, with ideal wheels at 0: (driver, probe, clock,
+    wheels)."""
     domain = new_domain_id()
     driver = NodeProcess('base_driver', 'base_driver', domain, params={'use_sim_time': True})
-    probe = Probe(domain, name='clock_jump_base_probe')
+    probe = Probe(domain, name=name)
+    return driver, probe, FakeClock(probe, start=1000.0), Wheels(probe, start=(0.0, 0.0))
+
+
+def test_base_driver_on_a_clock_that_jumps_back_and_forward():
+    driver, probe, clock, wheels = _base_driver_on_fake_clock('clock_jump_base_probe')
     try:
-        clock = FakeClock(probe, start=1000.0)
-        wheels = Wheels(probe, start=(0.0, 0.0))
         cmd = CmdVel(probe, clock)
         probe.wait_for_subscribers(cmd.pub, timeout=30.0)
         wheels.commands.wait(5, timeout=30.0)
@@ -122,12 +127,8 @@ def test_base_driver_goal_on_a_clock_that_jumps_back_and_forward():
     """Goal mode: a jump back mid-goal restarts the driver (the goal's plan lies in the new
     timeline's future) and the base holds; a jump forward stops the goal (too old on the new
     timeline); in both cases a goal stamped on the new timeline drives it again."""
-    domain = new_domain_id()
-    driver = NodeProcess('base_driver', 'base_driver', domain, params={'use_sim_time': True})
-    probe = Probe(domain, name='clock_jump_goal_probe')
+    driver, probe, clock, wheels = _base_driver_on_fake_clock('clock_jump_goal_probe')
     try:
-        clock = FakeClock(probe, start=1000.0)
-        wheels = Wheels(probe, start=(0.0, 0.0))
         goals = probe.publisher(PoseStamped, 'base_driver/goal')
         probe.wait_for_subscribers(goals, timeout=30.0)
         wheels.commands.wait(5, timeout=30.0)
